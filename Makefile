@@ -1,0 +1,42 @@
+# ringlake: every target sets itself up on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+PROFILE ?= demo
+LAKE ?= data/lake
+WORKERS ?=
+
+.PHONY: setup collect test lint bench catalog check clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	# The CPU build of torch first: a wider range would pull a CUDA build of several GB.
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+collect: $(STAMP)
+	$(PY) -m collect run --profile $(PROFILE) --lake $(LAKE) $(if $(WORKERS),--workers $(WORKERS))
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check collect lake queries viz tests
+	$(VENV)/bin/ruff format --check collect lake queries viz tests
+
+bench: $(STAMP)
+	$(PY) -m collect.bench
+
+catalog: $(STAMP)
+	$(PY) -m lake catalog --lake $(LAKE)
+
+check: $(STAMP)
+	$(PY) -m lake check --lake $(LAKE)
+
+clean:
+	rm -rf $(VENV) data reports

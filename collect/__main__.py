@@ -1,0 +1,95 @@
+"""python -m collect run --profile demo|smoke|paper|FILE.toml [--lake] [--run] [--scenarios]
+[--phases] [--workers N]"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from collect.profile import PHASES, ProfileError, load_profile, parse_scenario
+from collect.sweep import default_workers, plan, run_sweep
+from lake.catalog import build_catalog, query_sql_files
+from lake.schema import lake_root
+from lake.writer import write_run
+
+
+def _csv(value: str | None) -> tuple[str, ...] | None:
+    return None if value is None else tuple(v.strip() for v in value.split(",") if v.strip())
+
+
+def _usage_error(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _bytes(lake: Path, run: str) -> int:
+    return sum(
+        f.stat().st_size
+        for t in ("steps", "vehicles", "episodes")
+        for f in (lake / t / f"run={run}").glob("**/*.parquet")
+    )
+
+
+def run_command(args: argparse.Namespace) -> int:
+    try:
+        profile = load_profile(args.profile)
+        scenarios = _csv(args.scenarios) or profile.scenarios
+        for s in scenarios:
+            parse_scenario(s)
+        phases = _csv(args.phases) or profile.phases
+        for p in phases:
+            if p not in PHASES:
+                raise ProfileError(f"--phases: {p!r} is not a phase; allowed: {', '.join(PHASES)}")
+        profile = profile.with_overrides(scenarios=scenarios, phases=phases)
+    except ProfileError as e:
+        return _usage_error(str(e))
+    if args.workers is not None and args.workers < 1:
+        return _usage_error(f"--workers {args.workers}: must be at least 1")
+    run = args.run or profile.name
+    if not run or "/" in run or "=" in run:
+        return _usage_error(f"--run {run!r}: must be a non-empty name without '/' or '='")
+    lake = lake_root(args.lake)
+    try:
+        write_run(lake, run, profile.to_dict())
+    except ValueError as e:
+        return _usage_error(str(e))
+
+    jobs = plan(profile, scenarios, phases)
+    workers = args.workers or default_workers()
+    print(
+        f"ringlake: profile {profile.name}, run {run}, {len(scenarios)} scenario(s), "
+        f"phases {', '.join(phases)}, {workers} worker(s), lake {lake}"
+    )
+    t0 = time.perf_counter()
+    summary = run_sweep(profile, lake, run, jobs, min(workers, max(len(jobs), 1)))
+    build_catalog(lake, query_sql_files())
+    wall = time.perf_counter() - t0
+    size = _bytes(lake, run)
+    print(
+        f"done: {summary.episodes} episode(s) written, {summary.skipped} already committed, "
+        f"{summary.rows:,} rows, {size / 1e6:.1f} MB in run {run!r}, {wall:.1f} s wall; "
+        f"lake {lake.resolve()} (catalog {lake.resolve() / 'catalog.duckdb'})"
+    )
+    for failure in summary.failures:
+        print(f"failed: {failure}", file=sys.stderr)
+    return 1 if summary.failures else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m collect", description="ringlake collection")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a profile's simulations into the lake")
+    run.add_argument("--profile", default="demo", help="smoke, demo, paper or a TOML file")
+    run.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
+    run.add_argument("--run", help="run name (default: the profile's name)")
+    run.add_argument("--scenarios", help="comma-separated subset, e.g. d40_av50,d70_av75")
+    run.add_argument("--phases", help=f"comma-separated subset of {', '.join(PHASES)}")
+    run.add_argument("--workers", type=int, help="parallel processes (default: number of cores)")
+    args = parser.parse_args(argv)
+    return run_command(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,234 @@
+"""Profiles: frozen, typed configuration loaded from TOML and validated on load.
+
+Every key is checked for name, type and range; the first problem stops loading with a
+`ProfileError` whose one-line message names the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_args, get_origin
+
+PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
+SCENARIO_RE = re.compile(r"^d(\d+)_av(\d+)$")
+PHASES = ("baseline", "train", "eval")
+
+
+class ProfileError(ValueError):
+    """A profile that cannot be used; the message is one line naming the key and what is allowed."""
+
+
+def _range(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> dict:
+    return {"range": (lo, hi, lo_open, hi_open)}
+
+
+@dataclass(frozen=True)
+class Ring:
+    length_m: float = field(default=1000.0, metadata=_range(100.0, 100_000.0))
+    lanes: int = field(default=3, metadata=_range(1, 8))
+    sections: int = field(default=4, metadata=_range(1, 100))
+    speed_limit_mps: float = field(default=40.0, metadata=_range(1.0, 100.0))
+
+
+@dataclass(frozen=True)
+class Vehicles:
+    length_m: float = field(default=5.0, metadata=_range(1.0, 30.0))
+    min_gap_m: float = field(default=2.5, metadata=_range(0.0, 20.0))
+    accel_mps2: float = field(default=2.6, metadata=_range(0.1, 10.0))
+    decel_mps2: float = field(default=4.5, metadata=_range(0.1, 15.0))
+    hv_max_speed_mps: tuple[float, float] = field(default=(17.5, 25.0), metadata=_range(0.5, 80.0))
+    av_max_speed_mps: tuple[float, float] = field(default=(21.0, 30.0), metadata=_range(0.5, 80.0))
+    tau_hv_s: float = field(default=1.5, metadata=_range(0.0, 10.0, lo_open=True))
+    tau_av_behind_av_s: float = field(default=1.0, metadata=_range(0.0, 10.0, lo_open=True))
+    tau_av_behind_hv_s: float = field(default=1.25, metadata=_range(0.0, 10.0, lo_open=True))
+    tau_av_no_leader_s: float = field(default=1.25, metadata=_range(0.0, 10.0, lo_open=True))
+
+
+@dataclass(frozen=True)
+class Sim:
+    sim_s: float = field(default=1200.0, metadata=_range(1.0, 100_000.0))
+    step_s: float = field(default=1.0, metadata=_range(0.0, 10.0, lo_open=True))
+    loading_s: float = field(default=100.0, metadata=_range(0.0, 10_000.0))
+    insertion_slot_m: float = field(default=10.0, metadata=_range(1.0, 100.0))
+
+
+@dataclass(frozen=True)
+class Eval:
+    episodes: int = field(default=10, metadata=_range(1, 100_000))
+
+
+@dataclass(frozen=True)
+class Lake:
+    compression_level: int = field(default=3, metadata=_range(1, 22))
+    row_group_rows: int = field(default=65_536, metadata=_range(1_000, 10_000_000))
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    scenarios: tuple[str, ...]
+    description: str = ""
+    seed: int = field(default=20_250_000, metadata=_range(0, 2**31 - 1))
+    phases: tuple[str, ...] = field(default=("baseline",), metadata={"choices": PHASES})
+    ring: Ring = Ring()
+    vehicles: Vehicles = Vehicles()
+    sim: Sim = Sim()
+    eval: Eval = Eval()
+    lake: Lake = Lake()
+
+    @property
+    def n_steps(self) -> int:
+        return round(self.sim.sim_s / self.sim.step_s)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def with_overrides(self, **changes: Any) -> Profile:
+        profile = dataclasses.replace(self, **changes)
+        _check_profile(profile)
+        return profile
+
+
+def _type_name(tp: Any) -> str:
+    origin = get_origin(tp)
+    if origin is tuple:
+        inner = get_args(tp)[0]
+        return f"a list of {_type_name(inner)}s"
+    return {int: "an integer", float: "a number", str: "a string", bool: "true or false"}.get(
+        tp, getattr(tp, "__name__", str(tp))
+    )
+
+
+def _convert_scalar(value: Any, tp: Any, key: str) -> Any:
+    if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if tp is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if tp is str and isinstance(value, str):
+        return value
+    if tp is bool and isinstance(value, bool):
+        return value
+    raise ProfileError(f"{key} = {value!r}: must be {_type_name(tp)}")
+
+
+def _check_range(value: Any, meta: dict, key: str) -> None:
+    if "range" in meta:
+        lo, hi, lo_open, hi_open = meta["range"]
+        below = value <= lo if lo_open else value < lo
+        above = value >= hi if hi_open else value > hi
+        if below or above:
+            span = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
+            raise ProfileError(f"{key} = {value!r}: must be in {span}")
+    if "choices" in meta and value not in meta["choices"]:
+        raise ProfileError(f"{key} = {value!r}: must be one of {', '.join(meta['choices'])}")
+
+
+def _convert(value: Any, f: dataclasses.Field, key: str) -> Any:
+    tp = f.type if not isinstance(f.type, str) else eval(f.type, globals())  # noqa: S307
+    meta = dict(f.metadata)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ProfileError(f"[{key}]: must be a table")
+        return _build(tp, value, key + ".")
+    if get_origin(tp) is tuple:
+        args = get_args(tp)
+        if not isinstance(value, list):
+            raise ProfileError(f"{key} = {value!r}: must be {_type_name(tp)}")
+        if args[-1] is not Ellipsis:  # a fixed-size pair such as [lo, hi]
+            if len(value) != len(args):
+                raise ProfileError(f"{key} = {value!r}: must be a list of {len(args)} numbers")
+            items = tuple(_convert_scalar(v, a, key) for v, a in zip(value, args, strict=True))
+            if not items[0] < items[1]:
+                raise ProfileError(f"{key} = {value!r}: must be [low, high] with low < high")
+        else:
+            items = tuple(_convert_scalar(v, args[0], key) for v in value)
+            if not items:
+                raise ProfileError(f"{key} = []: must not be empty")
+        for item in items:
+            _check_range(item, meta, key)
+        return items
+    converted = _convert_scalar(value, tp, key)
+    _check_range(converted, meta, key)
+    return converted
+
+
+def _build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in fields:
+            raise ProfileError(f"{prefix}{key}: unknown key; allowed: {', '.join(sorted(fields))}")
+    kwargs = {}
+    for name, f in fields.items():
+        if name in data:
+            kwargs[name] = _convert(data[name], f, prefix + name)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ProfileError(f"{prefix}{name}: missing (required)")
+    return cls(**kwargs)
+
+
+def parse_scenario(name: str) -> tuple[int, int]:
+    """(density [veh/mile/lane], AV share [%]) of a scenario name such as `d40_av50`."""
+    m = SCENARIO_RE.match(name)
+    if not m or not (1 <= int(m[1]) <= 300) or not (0 <= int(m[2]) <= 100):
+        raise ProfileError(
+            f"scenario {name!r}: must be d<density 1-300 veh/mile/lane>_av<AV percent 0-100>, "
+            "e.g. d40_av50"
+        )
+    return int(m[1]), int(m[2])
+
+
+def _check_profile(p: Profile) -> None:
+    from collect.scenario import vehicle_counts  # the counts rule lives with the scenario
+
+    if len(set(p.scenarios)) != len(p.scenarios):
+        raise ProfileError(f"scenarios = {list(p.scenarios)}: must not repeat a scenario")
+    if len(set(p.phases)) != len(p.phases):
+        raise ProfileError(f"phases = {list(p.phases)}: must not repeat a phase")
+    steps = p.sim.sim_s / p.sim.step_s
+    if abs(steps - round(steps)) > 1e-9:
+        raise ProfileError(f"sim.sim_s = {p.sim.sim_s}: must be a whole number of sim.step_s")
+    if not p.sim.loading_s < p.sim.sim_s:
+        raise ProfileError(f"sim.loading_s = {p.sim.loading_s}: must be less than sim.sim_s")
+    need = p.vehicles.length_m + p.vehicles.min_gap_m + 0.5
+    if p.sim.insertion_slot_m < need:
+        raise ProfileError(
+            f"sim.insertion_slot_m = {p.sim.insertion_slot_m}: must be at least vehicle length + "
+            f"min gap + 0.5 m = {need}"
+        )
+    slots = int(p.ring.length_m // p.sim.insertion_slot_m) * p.ring.lanes
+    for name in p.scenarios:
+        density, share = parse_scenario(name)
+        n, _ = vehicle_counts(density, share, p.ring.lanes, p.ring.length_m)
+        if n > slots:
+            raise ProfileError(
+                f"scenario {name!r}: {n} vehicles exceed the {slots} insertion slots of the ring; "
+                "lower the density or sim.insertion_slot_m"
+            )
+
+
+def load_profile(spec: str | Path) -> Profile:
+    """Load a profile by name (`smoke`, `demo`, `paper`) or from a TOML file path."""
+    path = Path(spec)
+    if path.suffix != ".toml":
+        path = PROFILE_DIR / f"{spec}.toml"
+        if not path.exists():
+            names = ", ".join(sorted(p.stem for p in PROFILE_DIR.glob("*.toml")))
+            raise ProfileError(
+                f"profile {spec!r}: no such profile; allowed: {names} or a .toml file"
+            )
+    if not path.exists():
+        raise ProfileError(f"profile {str(spec)!r}: file not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ProfileError(f"profile {path.name}: not valid TOML ({e})") from None
+    try:
+        profile = _build(Profile, data)
+        _check_profile(profile)
+    except ProfileError as e:
+        raise ProfileError(f"profile {path.name}: {e}") from None
+    return profile

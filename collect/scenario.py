@@ -1,0 +1,77 @@
+"""Scenarios: vehicle counts from density and AV share, and each episode's seeded draws."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from collect.profile import Profile, parse_scenario
+
+METRES_PER_MILE = 1609.344
+AV, HV = 0, 1  # codes of lake.schema.CLASSES
+
+
+def vehicle_counts(
+    density_vpm_lane: int, av_percent: int, lanes: int, length_m: float
+) -> tuple[int, int]:
+    """(N, N_AV): N = round(density · lanes · length / mile), N_AV = round(N · share)."""
+    n = round(density_vpm_lane * lanes * length_m / METRES_PER_MILE)
+    return n, round(n * av_percent / 100)
+
+
+@dataclass(frozen=True)
+class Draws:
+    """Everything random about one episode's vehicles, drawn from its seed."""
+
+    cls: np.ndarray  # int8 codes, AV or HV, per vehicle index
+    max_speed_mps: np.ndarray  # float64
+    depart_lane: np.ndarray  # int8
+    depart_pos_m: np.ndarray  # float64, front bumper along the ring
+
+    @property
+    def n(self) -> int:
+        return len(self.cls)
+
+
+def draw_vehicles(profile: Profile, scenario: str, seed: int) -> Draws:
+    """Classes, maximum speeds and departure slots, all from `seed`.
+
+    Departures: the ring is cut into `insertion_slot_m` slots per lane; N distinct slots are drawn
+    uniformly (random lanes and positions), and each vehicle is placed at a uniform offset within
+    its slot that keeps at least the minimum gap to the next slot, so every vehicle can be
+    inserted at standstill in the first step.
+    """
+    density, share = parse_scenario(scenario)
+    ring, veh, sim = profile.ring, profile.vehicles, profile.sim
+    n, n_av = vehicle_counts(density, share, ring.lanes, ring.length_m)
+    rng = np.random.default_rng(seed)
+
+    cls = np.full(n, HV, dtype=np.int8)
+    cls[rng.choice(n, size=n_av, replace=False)] = AV
+    lo = np.where(cls == AV, veh.av_max_speed_mps[0], veh.hv_max_speed_mps[0])
+    hi = np.where(cls == AV, veh.av_max_speed_mps[1], veh.hv_max_speed_mps[1])
+    max_speed = rng.uniform(lo, hi)
+
+    per_lane = int(ring.length_m // sim.insertion_slot_m)
+    slots = rng.choice(per_lane * ring.lanes, size=n, replace=False)
+    lane = (slots // per_lane).astype(np.int8)
+    play = sim.insertion_slot_m - veh.length_m - veh.min_gap_m - 0.5  # [m] > 0 by profile check
+    front = (slots % per_lane) * sim.insertion_slot_m + veh.length_m + rng.uniform(0.0, play, n)
+    return Draws(
+        cls=cls, max_speed_mps=max_speed, depart_lane=lane, depart_pos_m=front % ring.length_m
+    )
+
+
+def train_seed(profile: Profile, episode: int) -> int:
+    return profile.seed + episode
+
+
+EVAL_SEED_OFFSET = (
+    1_000_000  # training seeds stay below it (train.episodes < 1e6), so sets are disjoint
+)
+
+
+def eval_seed(profile: Profile, episode: int) -> int:
+    """The seed of evaluation episode `episode`, shared by its baseline twin."""
+    return profile.seed + EVAL_SEED_OFFSET + episode

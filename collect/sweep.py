@@ -1,0 +1,150 @@
+"""A collection as a set of independent jobs run in separate processes (one SUMO per process).
+
+Jobs: one per baseline episode, one per evaluation episode, and one per scenario's training
+(its evaluation jobs wait for it). Each job commits its own episodes, so the lake is the same
+whatever the number of workers, and a rerun skips what is already committed.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from collect.episode import collect_episode
+from collect.profile import Profile
+from collect.scenario import eval_seed
+
+
+@dataclass(frozen=True)
+class Job:
+    phase: str
+    scenario: str
+    episodes: tuple[int, ...]
+    after: tuple[str, ...] = ()  # keys of jobs that must finish first
+
+    @property
+    def key(self) -> str:
+        return f"{self.phase}/{self.scenario}/{self.episodes[0]}"
+
+
+def plan(profile: Profile, scenarios: tuple[str, ...], phases: tuple[str, ...]) -> list[Job]:
+    jobs: list[Job] = []
+    for scenario in scenarios:
+        if "baseline" in phases:
+            jobs += [Job("baseline", scenario, (e,)) for e in range(profile.eval.episodes)]
+    return jobs
+
+
+@dataclass
+class Summary:
+    episodes: int = 0
+    skipped: int = 0
+    rows: int = 0
+    failures: list[str] = field(default_factory=list)
+
+
+_progress_queue: Any = None
+
+
+def _init_worker(progress_queue: Any) -> None:
+    global _progress_queue
+    _progress_queue = progress_queue
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, Any] | None]:
+    """Run one job in this process; returns one result per episode (None where skipped)."""
+    results = []
+    for episode in job.episodes:
+        seed = eval_seed(profile, episode)
+
+        def progress(t: float, episode: int = episode) -> None:
+            if _progress_queue is not None:
+                _progress_queue.put((job.phase, job.scenario, episode, t))
+
+        results.append(
+            collect_episode(
+                profile, lake, run, job.phase, job.scenario, episode, seed, progress=progress
+            )
+        )
+        if _progress_queue is not None:
+            _progress_queue.put((job.phase, job.scenario, episode, None))
+    return results
+
+
+def run_sweep(profile: Profile, lake: Path, run: str, jobs: list[Job], workers: int) -> Summary:
+    """Run `jobs` on a pool of `workers` processes, with a progress bar over simulated time."""
+    summary = Summary()
+    total_s = sum(len(j.episodes) for j in jobs) * profile.sim.sim_s
+    ctx = mp.get_context("spawn")  # libsumo must not be inherited through fork
+    manager = ctx.Manager()
+    progress_queue = manager.Queue()
+    done_s: dict[tuple[str, str, int], float] = {}
+    bar = tqdm(
+        total=total_s,
+        unit="sim-s",
+        desc="collect",
+        dynamic_ncols=True,
+        mininterval=1.0,
+        smoothing=0.1,
+    )
+    pending = {j.key: j for j in jobs}
+    finished: set[str] = set()
+    running: dict[Future, Job] = {}
+    with ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue,)
+    ) as pool:
+        while pending or running:
+            for key, job in list(pending.items()):
+                if all(a in finished for a in job.after):
+                    running[pool.submit(run_job, profile, lake, run, job)] = job
+                    del pending[key]
+            done, _ = wait(list(running), timeout=0.2, return_when=FIRST_COMPLETED)
+            _drain(progress_queue, done_s, bar, profile.sim.sim_s)
+            for future in done:
+                job = running.pop(future)
+                finished.add(job.key)
+                try:
+                    results = future.result()
+                except Exception as e:  # a failed job is reported; the others go on
+                    summary.failures.append(
+                        f"{job.phase} {job.scenario} episode {job.episodes}: {e}"
+                    )
+                    for a in job.episodes:
+                        done_s[(job.phase, job.scenario, a)] = profile.sim.sim_s
+                    continue
+                for episode, result in zip(job.episodes, results, strict=True):
+                    done_s[(job.phase, job.scenario, episode)] = profile.sim.sim_s
+                    if result is None:
+                        summary.skipped += 1
+                    else:
+                        summary.episodes += 1
+                        summary.rows += result["rows"]
+            bar.n = min(sum(done_s.values()), total_s)
+            bar.refresh()
+    bar.close()
+    manager.shutdown()
+    return summary
+
+
+def _drain(progress_queue: Any, done_s: dict, bar: tqdm, sim_s: float) -> None:
+    while True:
+        try:
+            phase, scenario, episode, t = progress_queue.get_nowait()
+        except queue.Empty:
+            return
+        done_s[(phase, scenario, episode)] = sim_s if t is None else t
+        bar.set_postfix_str(
+            f"{scenario} {phase} ep {episode} t={sim_s if t is None else t:.0f}s", refresh=False
+        )
+
+
+def default_workers() -> int:
+    return os.cpu_count() or 1

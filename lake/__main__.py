@@ -1,0 +1,81 @@
+"""python -m lake check | catalog | sql "SELECT ..." | shell  [--lake PATH]"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from lake.catalog import build_catalog, connect, query_sql_files
+from lake.check import check_lake
+from lake.schema import lake_root
+
+
+def _print_relation(con, sql: str, max_rows: int) -> None:
+    relation = con.sql(sql)
+    if relation is not None:
+        relation.show(max_rows=max_rows, max_width=200)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m lake", description=__doc__)
+    parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
+    sub = parser.add_subparsers(dest="command", required=True)
+    check = sub.add_parser("check", help="verify files, schemas and commit records")
+    check.add_argument("--hashes", action="store_true", help="also recompute every steps hash")
+    sub.add_parser("catalog", help="(re)write catalog.duckdb with views and query macros")
+    sql = sub.add_parser("sql", help="run one query against the catalog and print a table")
+    sql.add_argument("query")
+    sql.add_argument("--max-rows", type=int, default=40)
+    sub.add_parser("shell", help="an interactive SQL prompt on the catalog")
+    args = parser.parse_args(argv)
+    lake = lake_root(args.lake)
+
+    if args.command == "check":
+        if not lake.exists():
+            print(f"error: lake {lake} does not exist", file=sys.stderr)
+            return 2
+        report = check_lake(lake, hashes=args.hashes)
+        for note in report.notes:
+            print(f"note: {note}")
+        for problem in report.problems:
+            print(f"problem: {problem}")
+        verdict = "ok" if report.ok else f"{len(report.problems)} problem(s)"
+        print(f"{lake}: {report.episodes} episodes, {report.rows} rows: {verdict}")
+        return 0 if report.ok else 1
+    if args.command == "catalog":
+        path = build_catalog(lake, query_sql_files())
+        print(f"wrote {path}")
+        return 0
+    try:
+        con = connect(lake)
+    except FileNotFoundError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    import duckdb
+
+    if args.command == "sql":
+        try:
+            _print_relation(con, args.query, args.max_rows)
+        except duckdb.Error as e:
+            print(f"error: {str(e).splitlines()[0]}", file=sys.stderr)
+            return 2
+        return 0
+    print(f"ringlake SQL on {lake / 'catalog.duckdb'}; end statements with ';', Ctrl-D quits")
+    buffer = ""
+    while True:
+        try:
+            line = input("lake> " if not buffer else "  ... ")
+        except EOFError:
+            print()
+            return 0
+        buffer += line + "\n"
+        if buffer.strip().endswith(";"):
+            try:
+                _print_relation(con, buffer, 40)
+            except duckdb.Error as e:
+                print(f"error: {str(e).splitlines()[0]}")
+            buffer = ""
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,87 @@
+"""The lake contract: one Arrow schema per table, the one source of truth for writers and tests."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pyarrow as pa
+
+CLASSES = ("AV", "HV")  # the dictionary of `cls`, in this order (codes 0 and 1)
+PHASES = ("baseline", "train", "eval")
+TABLES = ("steps", "vehicles", "episodes")
+PARTITION_KEYS = ("run", "phase", "scenario")
+
+CLS_TYPE = pa.dictionary(pa.int8(), pa.string())
+
+STEPS = pa.schema(
+    [
+        pa.field("episode", pa.int32(), nullable=False),
+        pa.field("t", pa.float32(), nullable=False),
+        pa.field("veh", pa.int32(), nullable=False),
+        pa.field("cls", CLS_TYPE, nullable=False),
+        pa.field("lane", pa.int8(), nullable=False),
+        pa.field("pos_m", pa.float32(), nullable=False),
+        pa.field("x_m", pa.float32(), nullable=False),
+        pa.field("y_m", pa.float32(), nullable=False),
+        pa.field("speed_mps", pa.float32(), nullable=False),
+        pa.field("leader", pa.int32()),
+        pa.field("gap_m", pa.float32()),
+        pa.field("tau_s", pa.float32(), nullable=False),
+        pa.field("lane_change", pa.int8(), nullable=False),
+        pa.field("action", pa.int8()),
+        pa.field("reward", pa.float32()),
+    ]
+)
+
+VEHICLES = pa.schema(
+    [
+        pa.field("episode", pa.int32(), nullable=False),
+        pa.field("veh", pa.int32(), nullable=False),
+        pa.field("veh_id", pa.string(), nullable=False),
+        pa.field("cls", CLS_TYPE, nullable=False),
+        pa.field("max_speed_mps", pa.float32(), nullable=False),
+        pa.field("depart_lane", pa.int8(), nullable=False),
+        pa.field("depart_pos_m", pa.float32(), nullable=False),
+    ]
+)
+
+EPISODES = pa.schema(
+    [
+        pa.field("episode", pa.int32(), nullable=False),
+        pa.field("seed", pa.int64(), nullable=False),
+        pa.field("sim_s", pa.float32(), nullable=False),
+        pa.field("step_s", pa.float32(), nullable=False),
+        pa.field("n_vehicles", pa.int32(), nullable=False),
+        pa.field("n_av", pa.int32(), nullable=False),
+        pa.field("rows", pa.int64(), nullable=False),
+        pa.field("total_reward", pa.float64()),
+        pa.field("mean_loss", pa.float64()),
+        pa.field("epsilon", pa.float64()),
+        pa.field("learning_rate", pa.float64()),
+        pa.field("lane_changes", pa.int64(), nullable=False),
+        pa.field("wall_s", pa.float64(), nullable=False),
+        pa.field("steps_sha256", pa.string(), nullable=False),
+        pa.field("checkpoint", pa.string()),
+    ]
+)
+
+SCHEMAS = {"steps": STEPS, "vehicles": VEHICLES, "episodes": EPISODES}
+
+DEFAULT_LAKE = Path("data/lake")
+
+
+def lake_root(path: str | os.PathLike | None = None) -> Path:
+    """The lake root: the given path, else $RINGLAKE_LAKE, else data/lake."""
+    if path is not None:
+        return Path(path)
+    env = os.environ.get("RINGLAKE_LAKE")
+    return Path(env) if env else DEFAULT_LAKE
+
+
+def partition_dir(lake: Path, table: str, run: str, phase: str, scenario: str) -> Path:
+    return Path(lake) / table / f"run={run}" / f"phase={phase}" / f"scenario={scenario}"
+
+
+def episode_file(lake: Path, table: str, run: str, phase: str, scenario: str, episode: int) -> Path:
+    return partition_dir(lake, table, run, phase, scenario) / f"episode-{episode:05d}.parquet"
