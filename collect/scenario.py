@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,9 +16,12 @@ AV, HV = 0, 1  # codes of lake.schema.CLASSES
 def vehicle_counts(
     density_vpm_lane: int, av_percent: int, lanes: int, length_m: float
 ) -> tuple[int, int]:
-    """(N, N_AV): N = round(density · lanes · length / mile), N_AV = round(N · share)."""
-    n = round(density_vpm_lane * lanes * length_m / METRES_PER_MILE)
-    return n, round(n * av_percent / 100)
+    """(N, N_AV): N = round(density · lanes · length / mile), N_AV = round(N · share).
+
+    Rounding is half up (32.5 AVs become 33), not Python's half-to-even.
+    """
+    n = math.floor(density_vpm_lane * lanes * length_m / METRES_PER_MILE + 0.5)
+    return n, math.floor(n * av_percent / 100 + 0.5)
 
 
 @dataclass(frozen=True)

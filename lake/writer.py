@@ -214,6 +214,7 @@ def write_run(lake: Path, run: str, profile: dict[str, Any]) -> dict[str, Any]:
     A run is resumable only with the profile it was started with; raises ValueError otherwise.
     """
     path = run_json_path(lake, run)
+    profile = json.loads(json.dumps(profile))  # as it reads back: tuples become lists
     if path.exists():
         existing = json.loads(path.read_text())
         if existing["profile"] != profile:

@@ -1,0 +1,76 @@
+"""Profiles: the shipped ones load; malformed ones stop with one line, exit 2, nothing written."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from collect.profile import load_profile
+from conftest import run_cli
+
+BAD = {
+    "unknown key": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[sim]\nstep_len = 1.0\n',
+        "sim.step_len",
+    ),
+    "wrong type": ('name = "x"\nscenarios = ["d40_av50"]\n[sim]\nsim_s = "long"\n', "sim.sim_s"),
+    "out of range": ('name = "x"\nscenarios = ["d40_av50"]\n[sim]\nstep_s = -1.0\n', "sim.step_s"),
+    "bad scenario": ('name = "x"\nscenarios = ["d40av50"]\n', "d40av50"),
+    "reversed speeds": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[vehicles]\nhv_max_speed_mps = [25.0, 17.5]\n',
+        "vehicles.hv_max_speed_mps",
+    ),
+    "not toml": ('name = "x\nscenarios = [\n', "not valid TOML"),
+    "missing name": ('scenarios = ["d40_av50"]\n', "name"),
+    "unknown phase": ('name = "x"\nscenarios = ["d40_av50"]\nphases = ["warmup"]\n', "phases"),
+    "loading after end": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[sim]\nsim_s = 50.0\n',
+        "sim.loading_s",
+    ),
+    "too dense": ('name = "x"\nscenarios = ["d300_av50"]\n', "insertion slots"),
+}
+
+
+@pytest.mark.parametrize("name", ["smoke", "demo", "paper"])
+def test_shipped_profiles_load(name: str) -> None:
+    profile = load_profile(name)
+    assert profile.name == name
+    assert profile.sim.loading_s == 100.0 and profile.vehicles.tau_hv_s == 1.5
+    if name == "smoke":
+        assert "d70_av75" in profile.scenarios and len(profile.scenarios) == 2
+        assert 200.0 <= profile.sim.sim_s <= 300.0
+    if name == "paper":
+        assert len(profile.scenarios) == 12 and profile.sim.sim_s == 1200.0
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_profile_gives_one_line_and_exit_2(case: str, tmp_path: Path) -> None:
+    text, needle = BAD[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    lake = tmp_path / "lake"
+    result = run_cli("collect", "run", "--profile", str(path), "--lake", str(lake), check=False)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert needle in lines[0]
+    assert not lake.exists()
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--profile", "nosuch"], "no such profile"),
+        (["--profile", "smoke", "--workers", "0"], "--workers"),
+        (["--profile", "smoke", "--scenarios", "d40_av50,x"], "'x'"),
+        (["--profile", "smoke", "--phases", "play"], "--phases"),
+    ],
+)
+def test_bad_arguments_give_one_line_and_exit_2(args: list[str], needle: str, tmp_path) -> None:
+    lake = tmp_path / "lake"
+    result = run_cli("collect", "run", *args, "--lake", str(lake), check=False)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], result.stderr
+    assert not lake.exists()
