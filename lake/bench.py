@@ -1,4 +1,4 @@
-"""The benchmark record `reports/bench.json`: figures measured against a reference in the same run."""
+"""The benchmark record `reports/bench.json`: figures against a reference in the same run."""
 
 from __future__ import annotations
 

@@ -14,15 +14,14 @@ import duckdb
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from conftest import ROOT, run_cli
 
 from collect.profile import load_profile
 from collect.scenario import eval_seed
 from collect.sim import import_libsumo
-from conftest import ROOT, run_cli
 from lake.catalog import connect
 from lake.check import check_lake
 from lake.schema import SCHEMAS, TABLES
-from lake.writer import steps_sha256
 
 SMOKE = load_profile("smoke")
 
@@ -47,7 +46,7 @@ def test_rows_are_vehicles_times_steps(smoke_lake: Path) -> None:
             "from episodes e order by all"
         ).fetchall()
     assert len(rows) == 4
-    for scenario, episode, n_rows, n_vehicles, seed, counted, steps in rows:
+    for _scenario, episode, n_rows, n_vehicles, seed, counted, steps in rows:
         assert steps == SMOKE.n_steps
         assert n_rows == counted == n_vehicles * SMOKE.n_steps
         assert seed == eval_seed(SMOKE, episode)
@@ -71,12 +70,14 @@ def test_catalog_reads_partitions_with_keys_from_any_directory(smoke_lake: Path,
 def test_data_tests_return_no_rows(smoke_lake: Path) -> None:
     with connect(smoke_lake) as con:
         for sql in (
-            "select run, phase, scenario, episode, t, veh from steps group by all having count(*) > 1",
+            "select run, phase, scenario, episode, t, veh from steps "
+            "group by all having count(*) > 1",
             "select * from steps where run is null or phase is null or scenario is null "
             "or episode is null or t is null or veh is null",
             "select * from steps where lane not between 0 and 2 or pos_m < 0 or pos_m >= 1000",
             "select * from steps where (leader is null) != (gap_m is null)",
-            "select * from steps where phase = 'baseline' and (action is not null or reward is not null)",
+            "select * from steps where phase = 'baseline' "
+            "and (action is not null or reward is not null)",
             "select * from steps s anti join vehicles v using (run, phase, scenario, episode, veh)",
         ):
             assert con.sql(sql).fetchall() == [], sql

@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import run_cli
 
 from collect.profile import load_profile
-from conftest import run_cli
 
 BAD = {
     "unknown key": (
