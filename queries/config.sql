@@ -1,0 +1,21 @@
+-- config: per run, the ring and vehicle facts the metrics need, read from the run's profile
+-- snapshot (runs/run=<run>/run.json), so that no metric hard-codes the ring it measures.
+create or replace view config as
+with profiles as (
+    select
+        run,
+        profile
+    from runs
+),
+
+final as (
+    select
+        run,
+        cast(profile -> 'ring' ->> 'length_m' as double) as ring_m,
+        cast(profile -> 'ring' ->> 'lanes' as integer) as lanes,
+        cast(profile -> 'vehicles' ->> 'length_m' as double) as veh_length_m,
+        cast(profile -> 'vehicles' ->> 'min_gap_m' as double) as min_gap_m
+    from profiles
+)
+
+select * from final

@@ -1,0 +1,135 @@
+-- edie_cells: Edie's generalised flow, density and speed over space-time cells of the ring
+-- (dx_m sections x dt_s intervals; the paper's four 250 m sections x 8 s), for AVs, HVs and ALL.
+--
+-- Each steps row ends one step: SUMO's (default, Euler) update moved the vehicle
+-- speed_mps * step_s along its lane during (t - step_s, t], ending at pos_m. That piece of
+-- trajectory is cut at section boundaries (linear in time within the step), so a vehicle that
+-- crosses a boundary inside a cell leaves its distance and time in the sections it was in.
+-- Only whole cells (t0_s + dt_s <= sim_s) are kept; dt_s should be a multiple of step_s.
+-- Every cell appears for every class, with zero ttd/tts (and null speed) when the class is absent.
+create or replace macro edie_cells(dx_m := 250, dt_s := 8) as table
+with moves as (
+    select
+        s.run,
+        s.phase,
+        s.scenario,
+        s.episode,
+        s.cls,
+        cast(s.speed_mps as double) * e.step_s as d_m,
+        cast(s.pos_m as double) - cast(s.speed_mps as double) * e.step_s as x0_m,
+        cast(s.pos_m as double) as x1_m,
+        e.step_s,
+        round(c.ring_m / dx_m) as n_sections,
+        -- the step's midpoint decides its interval, robust to float rounding of t
+        floor((s.t - e.step_s / 2) / dt_s) * dt_s as t0_s
+    from steps as s
+    inner join episodes as e using (run, phase, scenario, episode)
+    inner join config as c using (run)
+),
+
+spans as (
+    select
+        *,
+        cast(floor(x0_m / dx_m) as bigint) as k_first,
+        greatest(cast(ceil(x1_m / dx_m) as bigint) - 1, cast(floor(x0_m / dx_m) as bigint))
+            as k_last
+    from moves
+),
+
+pieces as (
+    select
+        *,
+        unnest(range(k_first, k_last + 1)) as k
+    from spans
+),
+
+cut as (
+    select
+        run,
+        phase,
+        scenario,
+        episode,
+        cls,
+        t0_s,
+        -- k counts sections along the unwrapped ring (x0_m may be < 0 and x1_m may reach the ring length)
+        cast(((k % n_sections) + n_sections) % n_sections as integer) as section,
+        least(x1_m, (k + 1) * dx_m) - greatest(x0_m, k * dx_m) as ttd_m,
+        case
+            when d_m > 0 then (least(x1_m, (k + 1) * dx_m) - greatest(x0_m, k * dx_m)) / d_m * step_s
+            else step_s
+        end as tts_s
+    from pieces
+),
+
+sums as (
+    select
+        run,
+        phase,
+        scenario,
+        episode,
+        section,
+        t0_s,
+        coalesce(cls, 'ALL') as cls,
+        sum(ttd_m) as ttd_m,
+        sum(tts_s) as tts_s
+    from cut
+    group by grouping sets (
+        (run, phase, scenario, episode, section, t0_s, cls),
+        (run, phase, scenario, episode, section, t0_s)
+    )
+),
+
+grid_sections as (
+    select
+        e.run,
+        e.phase,
+        e.scenario,
+        e.episode,
+        e.sim_s,
+        c.lanes,
+        cast(unnest(range(cast(round(c.ring_m / dx_m) as bigint))) as integer) as section
+    from episodes as e
+    inner join config as c using (run)
+),
+
+grid as (
+    select
+        g.run,
+        g.phase,
+        g.scenario,
+        g.episode,
+        g.lanes,
+        g.section,
+        cast(unnest(range(cast(floor(g.sim_s / dt_s) as bigint))) * dt_s as double) as t0_s
+    from grid_sections as g
+),
+
+grid_classes as (
+    select
+        g.*,
+        k.cls
+    from grid as g
+    cross join (values ('AV'), ('HV'), ('ALL')) as k (cls)
+),
+
+final as (
+    select
+        g.run,
+        g.phase,
+        g.scenario,
+        g.episode,
+        g.section,
+        g.t0_s,
+        g.cls,
+        coalesce(s.ttd_m, 0) as ttd_m,
+        coalesce(s.tts_s, 0) as tts_s,
+        coalesce(s.ttd_m, 0) / (dx_m * dt_s) * 3600 / g.lanes as flow_vph_lane,
+        coalesce(s.tts_s, 0) / (dx_m * dt_s) * 1000 / g.lanes as density_vpkm_lane,
+        coalesce(s.tts_s, 0) / (dx_m * dt_s) * 1609.344 / g.lanes as density_vpm_lane,
+        s.ttd_m / nullif(s.tts_s, 0) as speed_mps,
+        s.ttd_m / nullif(s.tts_s, 0) / 0.44704 as speed_mph
+    from grid_classes as g
+    left join sums as s using (run, phase, scenario, episode, section, t0_s, cls)
+)
+
+select * from final

@@ -1,0 +1,162 @@
+-- pareto: per scenario and tolerance tau, whether each class's mean speed under DRL control
+-- (phase eval) in the equilibrium window is at least (1 - tau) times its no-control baseline
+-- twin's (same run, scenario and seed), and which class falls short.
+--
+-- Each eval episode that reaches equilibrium contributes its window [eq_t_s, eq_t_s + window_s)
+-- (cut at the episode's end); its baseline twin is sampled over the same window when
+-- twin_window = 'eval' (the default: a paired comparison over the same stretch of simulated
+-- time, defined even when the baseline never settles), or over the twin's own window when
+-- twin_window = 'own' (twins that never settle then drop out). A class's mean speed pools the
+-- vehicle-timesteps of all sampled episodes of the scenario. Speeds and verdicts are null when
+-- no episode of the scenario can be sampled; short_of lists the failing classes ('AV', 'HV',
+-- 'AV,HV'), null when the scenario is Pareto-efficient.
+create or replace macro pareto(
+    taus := [0, 0.01, 0.02, 0.03, 0.04, 0.05],
+    twin_window := 'eval',
+    speed_tol := 0.2,
+    spacing_tol := 0.35,
+    hold_s := 20,
+    window_s := 600
+) as table
+with settled as (
+    select *
+    from equilibrium(
+        speed_tol := speed_tol,
+        spacing_tol := spacing_tol,
+        hold_s := hold_s,
+        window_s := window_s
+    )
+),
+
+twins as (
+    select
+        ev.run,
+        ev.scenario,
+        ev.episode,
+        bl.episode as twin_episode
+    from episodes as ev
+    inner join episodes as bl
+        on
+            bl.run = ev.run
+            and bl.scenario = ev.scenario
+            and bl.seed = ev.seed
+            and bl.phase = 'baseline'
+    where ev.phase = 'eval'
+),
+
+paired as (
+    select
+        w.run,
+        w.scenario,
+        w.episode,
+        w.twin_episode,
+        q.window_start_s as eval_start_s,
+        q.window_end_s as eval_end_s,
+        case when twin_window = 'own' then b.window_start_s else q.window_start_s end
+            as twin_start_s,
+        case when twin_window = 'own' then b.window_end_s else q.window_end_s end
+            as twin_end_s
+    from twins as w
+    inner join settled as q
+        on q.run = w.run and q.phase = 'eval' and q.scenario = w.scenario and q.episode = w.episode
+    inner join settled as b
+        on
+            b.run = w.run
+            and b.phase = 'baseline'
+            and b.scenario = w.scenario
+            and b.episode = w.twin_episode
+),
+
+windows as (
+    select
+        run,
+        'eval' as phase,
+        scenario,
+        episode,
+        eval_start_s as start_s,
+        eval_end_s as end_s
+    from paired
+    where eval_start_s is not null and twin_start_s is not null
+    union all
+    select
+        run,
+        'baseline' as phase,
+        scenario,
+        twin_episode as episode,
+        twin_start_s as start_s,
+        twin_end_s as end_s
+    from paired
+    where eval_start_s is not null and twin_start_s is not null
+),
+
+class_speeds as (
+    select
+        s.run,
+        s.scenario,
+        avg(s.speed_mps) filter (where s.phase = 'eval' and s.cls = 'AV') as av_eval_mps,
+        avg(s.speed_mps) filter (where s.phase = 'baseline' and s.cls = 'AV') as av_baseline_mps,
+        avg(s.speed_mps) filter (where s.phase = 'eval' and s.cls = 'HV') as hv_eval_mps,
+        avg(s.speed_mps) filter (where s.phase = 'baseline' and s.cls = 'HV') as hv_baseline_mps
+    from steps as s
+    inner join windows as w using (run, phase, scenario, episode)
+    where s.t >= w.start_s and s.t < w.end_s
+    group by all
+),
+
+scenarios as (
+    select
+        w.run,
+        w.scenario,
+        count(*) as n_eval_episodes,
+        count(*) filter (where p.eval_start_s is not null and p.twin_start_s is not null)
+            as n_episodes
+    from twins as w
+    left join paired as p using (run, scenario, episode)
+    group by all
+),
+
+tolerances as (
+    select cast(unnest(taus) as double) as tau
+),
+
+verdicts as (
+    select
+        c.run,
+        c.scenario,
+        t.tau,
+        c.n_eval_episodes,
+        c.n_episodes,
+        v.av_eval_mps,
+        v.av_baseline_mps,
+        v.hv_eval_mps,
+        v.hv_baseline_mps,
+        v.av_eval_mps >= (1 - t.tau) * v.av_baseline_mps as av_ok,
+        v.hv_eval_mps >= (1 - t.tau) * v.hv_baseline_mps as hv_ok
+    from scenarios as c
+    cross join tolerances as t
+    left join class_speeds as v using (run, scenario)
+),
+
+final as (
+    select
+        run,
+        'eval' as phase,
+        scenario,
+        tau,
+        n_eval_episodes,
+        n_episodes,
+        av_eval_mps,
+        av_baseline_mps,
+        av_eval_mps / av_baseline_mps as av_ratio,
+        hv_eval_mps,
+        hv_baseline_mps,
+        hv_eval_mps / hv_baseline_mps as hv_ratio,
+        av_ok,
+        hv_ok,
+        av_ok and hv_ok as pareto_efficient,
+        nullif(concat_ws(',', case when not av_ok then 'AV' end, case when not hv_ok then 'HV' end), '')
+            as short_of
+    from verdicts
+)
+
+select * from final

@@ -1,0 +1,72 @@
+"""Whether DRL control changes lane-change frequency: the paper's "significant differences".
+
+The samples are lane changes per vehicle per episode after the loading period
+(`lane_change_freq`), eval (DRL) against baseline (no control). They are small counts with many
+ties and no reason to be normal, so the test is the two-sided Mann-Whitney U test (tie-corrected
+normal approximation), per class (AV, HV and ALL) within each scenario and pooled over the
+run's scenarios (scenario "ALL"; eval and baseline pool the same scenario mix). Vehicles of one
+episode interact, so the samples are not strictly independent; the p-values are as indicative as
+the paper's.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any
+
+import duckdb
+import numpy as np
+from scipy import stats
+
+from queries.relations import fetch
+
+ALPHA = 0.05
+
+
+def mann_whitney(eval_counts: np.ndarray, baseline_counts: np.ndarray) -> tuple[float, float]:
+    """(U of the eval sample, two-sided p); p = 1 when both samples are one repeated value."""
+    pooled = np.concatenate([eval_counts, baseline_counts])
+    if np.all(pooled == pooled[0]):
+        return len(eval_counts) * len(baseline_counts) / 2, 1.0
+    result = stats.mannwhitneyu(
+        eval_counts, baseline_counts, alternative="two-sided", method="asymptotic"
+    )
+    return float(result.statistic), float(result.pvalue)
+
+
+def lane_change_significance(
+    con: duckdb.DuckDBPyConnection, from_s: float = 100.0, alpha: float = ALPHA
+) -> list[dict[str, Any]]:
+    """One record per (run, scenario, cls) with both phases: sizes, means, U, p, significant."""
+    freq = fetch(con, "lane_change_freq", from_s=from_s).to_pydict()
+    samples: dict[tuple[str, str, str, str], list[int]] = defaultdict(list)
+    for run, phase, scenario, cls, n in zip(
+        freq["run"], freq["phase"], freq["scenario"], freq["cls"], freq["lane_changes"], strict=True
+    ):
+        if phase not in ("eval", "baseline"):
+            continue
+        for s in (scenario, "ALL"):
+            for c in (cls, "ALL"):
+                samples[(run, s, c, phase)].append(n)
+    records = []
+    for run, scenario, cls in sorted({key[:3] for key in samples}):
+        ev = np.asarray(samples.get((run, scenario, cls, "eval"), []), dtype=float)
+        bl = np.asarray(samples.get((run, scenario, cls, "baseline"), []), dtype=float)
+        if len(ev) == 0 or len(bl) == 0:
+            continue
+        u, p = mann_whitney(ev, bl)
+        records.append(
+            {
+                "run": run,
+                "scenario": scenario,
+                "cls": cls,
+                "n_eval": len(ev),
+                "n_baseline": len(bl),
+                "mean_eval": float(ev.mean()),
+                "mean_baseline": float(bl.mean()),
+                "u": u,
+                "p_value": p,
+                "significant": p < alpha,
+            }
+        )
+    return records

@@ -1,0 +1,47 @@
+-- spatial_org_gain: per eval episode and time step, the spatial organisation metric under DRL
+-- control minus that of its no-control baseline twin (same run, scenario and seed) at the same
+-- time step, and the same difference for its parts B and H (2-D).
+create or replace macro spatial_org_gain(
+    a1 := 0.5,
+    a2 := 1.0,
+    h_s := 1.0,
+    d0_m := 1.0,
+    net_of_min_gap := true,
+    cells := 10
+) as table
+with metric as (
+    select
+        m.*,
+        e.seed
+    from spatial_org(
+        a1 := a1, a2 := a2, h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap, cells := cells
+    ) as m
+    inner join episodes as e using (run, phase, scenario, episode)
+    where m.phase in ('eval', 'baseline')
+),
+
+final as (
+    select
+        ev.run,
+        ev.phase,
+        ev.scenario,
+        ev.episode,
+        bl.episode as twin_episode,
+        ev.t,
+        ev.m as m_eval,
+        bl.m as m_baseline,
+        ev.m - bl.m as gain,
+        ev.b - bl.b as b_gain,
+        ev.h2 - bl.h2 as h2_gain
+    from metric as ev
+    inner join metric as bl
+        on
+            bl.run = ev.run
+            and bl.scenario = ev.scenario
+            and bl.seed = ev.seed
+            and bl.t = ev.t
+            and bl.phase = 'baseline'
+    where ev.phase = 'eval'
+)
+
+select * from final

@@ -1,0 +1,41 @@
+-- spatial_org_gain_summary: per run and time step from from_s on (the paper drops the 100 s
+-- loading period), the mean and standard deviation across scenarios of the spatial
+-- organisation gain, each scenario first averaged over its eval episodes.
+create or replace macro spatial_org_gain_summary(
+    from_s := 100,
+    a1 := 0.5,
+    a2 := 1.0,
+    h_s := 1.0,
+    d0_m := 1.0,
+    net_of_min_gap := true,
+    cells := 10
+) as table
+with per_scenario as (
+    select
+        run,
+        phase,
+        scenario,
+        t,
+        avg(gain) as gain,
+        count(*) as n_episodes
+    from spatial_org_gain(
+        a1 := a1, a2 := a2, h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap, cells := cells
+    )
+    where t >= from_s
+    group by all
+),
+
+final as (
+    select
+        run,
+        phase,
+        t,
+        count(*) as n_scenarios,
+        sum(n_episodes) as n_episodes,
+        avg(gain) as gain_mean,
+        stddev_samp(gain) as gain_std
+    from per_scenario
+    group by all
+)
+
+select * from final

@@ -1,0 +1,22 @@
+-- test_twins_share_seed: data test (must return no rows): eval episodes without a baseline twin
+-- (same run, scenario and episode number) of the same seed, which `pareto` and
+-- `spatial_org_gain` pair them with.
+create or replace macro test_twins_share_seed() as table
+with final as (
+    select
+        ev.run,
+        ev.scenario,
+        ev.episode,
+        ev.seed,
+        bl.seed as baseline_seed
+    from episodes as ev
+    left join episodes as bl
+        on
+            bl.run = ev.run
+            and bl.phase = 'baseline'
+            and bl.scenario = ev.scenario
+            and bl.episode = ev.episode
+    where ev.phase = 'eval' and bl.seed is distinct from ev.seed
+)
+
+select * from final
