@@ -1,0 +1,105 @@
+"""`python -m viz report | replay`: the offline HTML report and the Rerun replays of a run."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from lake.catalog import connect
+from lake.schema import lake_root
+
+
+def _default_run(con, lake: Path) -> str:
+    runs = [r for (r,) in con.execute("select run from runs order by run").fetchall()]
+    if len(runs) != 1:
+        listed = ", ".join(runs) or "none"
+        raise SystemExit(f"viz: --run is needed: lake {lake} holds runs {listed}")
+    return runs[0]
+
+
+def _first_scenario(con, run: str, phase: str) -> str:
+    row = con.execute(
+        "select min(scenario) from episodes where run = ? and phase = ?", [run, phase]
+    ).fetchone()
+    if row is None or row[0] is None:
+        raise SystemExit(f"viz: run {run!r} has no committed {phase} episodes; pass --phase")
+    return row[0]
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from viz.replay import EpisodeKey, serve, write_replay
+
+    lake = lake_root(args.lake)
+    with connect(lake) as con:
+        run = args.run or _default_run(con, lake)
+        scenario = args.scenario or _first_scenario(con, run, args.phase)
+        key = EpisodeKey(run, args.phase, scenario, args.episode)
+        out = args.out or Path("reports") / "replays" / run / (
+            f"{key.phase}-{key.scenario}-episode-{key.episode:05d}.rrd"
+        )
+        try:
+            summary = write_replay(con, key, out)
+        except LookupError as e:
+            raise SystemExit(f"viz replay: {e}") from None
+    size_mb = summary.path.stat().st_size / 1e6
+    t0, t1 = summary.t_range_s
+    print(
+        f"replay: {key}: {summary.vehicles} vehicles x {summary.steps} steps "
+        f"(t = {t0:g}..{t1:g} s) -> {summary.path} ({size_mb:.1f} MB) in {summary.wall_s:.1f} s"
+    )
+    for missing in summary.pending:
+        print(f"  pending: {missing}")
+    if args.serve:
+        serve(summary.path, args.web_port)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from viz.report import write_report
+
+    lake = lake_root(args.lake)
+    start = time.perf_counter()
+    with connect(lake) as con:
+        run = args.run or _default_run(con, lake)
+        report = write_report(con, run, Path(args.out))
+    size_mb = sum(p.stat().st_size for p in report.files) / 1e6
+    print(
+        f"report: run {run}: {report.drawn} figure(s) drawn, {len(report.missing)} missing -> "
+        f"{report.index} ({size_mb:.1f} MB) in {time.perf_counter() - start:.1f} s"
+    )
+    for name, why in report.missing:
+        print(f"  missing: {name}: {why}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m viz", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    report = sub.add_parser("report", help="one offline HTML report per run")
+    report.add_argument("--lake", help="lake root (default $RINGLAKE_LAKE, else data/lake)")
+    report.add_argument("--run", help="run name (default: the lake's only run)")
+    report.add_argument("--out", default="reports", help="folder; writes <out>/<run>/index.html")
+    report.set_defaults(func=cmd_report)
+
+    replay = sub.add_parser("replay", help="one episode as a Rerun .rrd recording")
+    replay.add_argument("--lake", help="lake root (default $RINGLAKE_LAKE, else data/lake)")
+    replay.add_argument("--run", help="run name (default: the lake's only run)")
+    replay.add_argument("--phase", default="eval", help="baseline, train or eval (default eval)")
+    replay.add_argument("--scenario", help="e.g. d40_av75 (default: the phase's first scenario)")
+    replay.add_argument("--episode", type=int, default=0, help="episode number (default 0)")
+    replay.add_argument("--out", type=Path, help="the .rrd file (default under reports/replays/)")
+    replay.add_argument(
+        "--serve", action="store_true", help="then host Rerun's web viewer with it, on this machine"
+    )
+    replay.add_argument("--web-port", type=int, default=9090, help="web viewer port for --serve")
+    replay.set_defaults(func=cmd_replay)
+
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
