@@ -248,15 +248,17 @@ class Game:
 
     def solve(self, rho_hv_vpm: Any, rho_av_vpm: Any, lam: Any = PAPER_LAMBDA) -> Equilibrium:
         """The equilibrium at each density pair [veh/mile/lane] with surplus split λ."""
-        r1, r2, lam_ = np.broadcast_arrays(
-            np.asarray(rho_hv_vpm, dtype=float),
-            np.asarray(rho_av_vpm, dtype=float),
-            np.asarray(lam, dtype=float),
+        r1, r2 = np.broadcast_arrays(
+            np.asarray(rho_hv_vpm, dtype=float), np.asarray(rho_av_vpm, dtype=float)
         )
+        # u* and the minimum shares do not depend on λ: solve them once, then broadcast
         u_star = self.one_pipe_speed_mps(r1, r2)
         with np.errstate(divide="ignore", invalid="ignore"):
             p1_star = np.where(r1 > 0, r1 / self.hv.density_vpm(u_star), 0.0)
             p2_star = np.where(r2 > 0, r2 / self.av.density_vpm(u_star), 0.0)
+        r1, r2, u_star, p1_star, p2_star, lam_ = np.broadcast_arrays(
+            r1, r2, u_star, p1_star, p2_star, np.asarray(lam, dtype=float)
+        )
         s = 1.0 - p1_star - p2_star
         two_pipe = s > SURPLUS_EPS
         p1 = np.where(two_pipe, p1_star + lam_ * s, p1_star)
