@@ -42,7 +42,7 @@ def run_command(args: argparse.Namespace) -> int:
         for p in phases:
             if p not in PHASES:
                 raise ProfileError(f"--phases: {p!r} is not a phase; allowed: {', '.join(PHASES)}")
-        profile = profile.with_overrides(scenarios=scenarios, phases=phases)
+        selected = profile.with_overrides(scenarios=scenarios, phases=phases)
     except ProfileError as e:
         return _usage_error(str(e))
     if args.workers is not None and args.workers < 1:
@@ -51,10 +51,11 @@ def run_command(args: argparse.Namespace) -> int:
     if not run or "/" in run or "=" in run:
         return _usage_error(f"--run {run!r}: must be a non-empty name without '/' or '='")
     lake = lake_root(args.lake)
-    try:
+    try:  # the run keeps the profile as loaded: --scenarios and --phases select parts of it
         write_run(lake, run, profile.to_dict())
     except ValueError as e:
         return _usage_error(str(e))
+    profile = selected
 
     jobs = plan(profile, scenarios, phases)
     workers = args.workers or default_workers()

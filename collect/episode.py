@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from collect.profile import Profile
-from collect.scenario import AV, draw_vehicles
+from collect.scenario import AV, Draws, draw_vehicles
 from collect.sim import Controller, run_episode, vehicles_table
 from lake.writer import EpisodeWriter, is_committed
 
@@ -20,24 +20,33 @@ def collect_episode(
     scenario: str,
     episode: int,
     seed: int,
-    controller: Controller | None = None,
+    controller: Callable[[Draws], Controller] | None = None,
     progress: Callable[[float], None] | None = None,
-    extra: dict[str, Any] | None = None,
+    finish: Callable[[Controller], dict[str, Any]] | None = None,
 ) -> dict[str, Any] | None:
     """Run and commit one episode; None if it was already committed (resume skips it).
 
-    `extra` fills the learning columns of the episodes record (reward, loss, epsilon, ...).
+    `controller` makes the episode's AV controller from its draws; `finish` then gives the
+    learning columns of the episodes record (total reward, loss, epsilon, ...).
     """
     if is_committed(lake, run, phase, scenario, episode):
         return None
     draws = draw_vehicles(profile, scenario, seed)
+    agent = controller(draws) if controller is not None else None
     with EpisodeWriter(lake, run, phase, scenario, episode, profile.lake.compression_level) as w:
         stats, ids = run_episode(
-            profile, draws, seed, episode, w.write_steps, controller=controller, progress=progress
+            profile,
+            draws,
+            seed,
+            episode,
+            w.write_steps,
+            controller=agent,
+            progress=progress,
+            sim_s=profile.episode_s(phase),
         )
         record = {
             "seed": seed,
-            "sim_s": profile.sim.sim_s,
+            "sim_s": profile.episode_s(phase),
             "step_s": profile.sim.step_s,
             "n_vehicles": draws.n,
             "n_av": int((draws.cls == AV).sum()),
@@ -48,6 +57,8 @@ def collect_episode(
             "epsilon": None,
             "learning_rate": None,
             "checkpoint": None,
-        } | (extra or {})
+        }
+        if finish is not None and agent is not None:
+            record |= finish(agent)
         w.commit(vehicles_table(draws, ids, episode), record)
     return {"rows": stats.rows, "wall_s": stats.wall_s}

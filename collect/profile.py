@@ -62,6 +62,39 @@ class Eval:
 
 
 @dataclass(frozen=True)
+class Dqn:
+    """The shared DQN: state, reward, network and learning (paper values where it gives them)."""
+
+    state_size: int = field(default=200, metadata=_range(9, 10_000))
+    sensing_radius_m: float = field(default=100.0, metadata=_range(1.0, 10_000.0))
+    state_encoding: str = field(default="relative", metadata={"choices": ("relative", "absolute")})
+    speed_scale_mps: float = field(default=30.0, metadata=_range(0.0, 100.0, lo_open=True))
+    hidden: tuple[int, ...] = field(default=(256, 128, 64), metadata=_range(1, 4096))
+    w_speed: float = field(default=0.1, metadata=_range(0.0, 100.0))
+    w_lane_change: float = field(default=1.0, metadata=_range(0.0, 1000.0))
+    gamma: float = field(default=0.99, metadata=_range(0.0, 1.0, hi_open=True))
+    batch_size: int = field(default=64, metadata=_range(1, 65_536))
+    buffer_size: int = field(default=100_000, metadata=_range(1, 10_000_000))
+    target_sync_updates: int = field(default=500, metadata=_range(1, 10_000_000))
+    train_every_steps: int = field(default=1, metadata=_range(1, 10_000))
+    learning_rate: float = field(default=1e-3, metadata=_range(0.0, 1.0, lo_open=True))
+    lr_decay: float = field(default=0.99, metadata=_range(0.0, 1.0, lo_open=True))
+    epsilon_start: float = field(default=1.0, metadata=_range(0.0, 1.0))
+    epsilon_end: float = field(default=0.01, metadata=_range(0.0, 1.0))
+    epsilon_decay_episodes: float = field(default=300.0, metadata=_range(0.0, 1e9, lo_open=True))
+    lane_change_mode: int = field(default=512, metadata=_range(0, 4095))
+    torch_threads: int = field(default=1, metadata=_range(1, 256))
+
+
+@dataclass(frozen=True)
+class Train:
+    episodes: int = field(default=2000, metadata=_range(1, 999_999))
+    warmup_episodes: int = field(default=30, metadata=_range(0, 999_999))
+    sim_s: float = field(default=1200.0, metadata=_range(1.0, 100_000.0))
+    checkpoint_every: int = field(default=10, metadata=_range(1, 999_999))
+
+
+@dataclass(frozen=True)
 class Lake:
     compression_level: int = field(default=3, metadata=_range(1, 22))
     row_group_rows: int = field(default=65_536, metadata=_range(1_000, 10_000_000))
@@ -78,11 +111,16 @@ class Profile:
     vehicles: Vehicles = Vehicles()
     sim: Sim = Sim()
     eval: Eval = Eval()
+    train: Train = Train()
+    dqn: Dqn = Dqn()
     lake: Lake = Lake()
 
-    @property
-    def n_steps(self) -> int:
-        return round(self.sim.sim_s / self.sim.step_s)
+    def n_steps(self, phase: str = "eval") -> int:
+        """Steps of an episode of `phase` (training episodes may be shorter)."""
+        return round(self.episode_s(phase) / self.sim.step_s)
+
+    def episode_s(self, phase: str) -> float:
+        return self.train.sim_s if phase == "train" else self.sim.sim_s
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -193,6 +231,19 @@ def _check_profile(p: Profile) -> None:
         raise ProfileError(f"sim.sim_s = {p.sim.sim_s}: must be a whole number of sim.step_s")
     if not p.sim.loading_s < p.sim.sim_s:
         raise ProfileError(f"sim.loading_s = {p.sim.loading_s}: must be less than sim.sim_s")
+    if not p.sim.loading_s < p.train.sim_s:
+        raise ProfileError(f"train.sim_s = {p.train.sim_s}: must be more than sim.loading_s")
+    steps = p.train.sim_s / p.sim.step_s
+    if abs(steps - round(steps)) > 1e-9:
+        raise ProfileError(f"train.sim_s = {p.train.sim_s}: must be a whole number of sim.step_s")
+    if p.train.warmup_episodes >= p.train.episodes:
+        raise ProfileError(
+            f"train.warmup_episodes = {p.train.warmup_episodes}: must be less than train.episodes"
+        )
+    if p.dqn.epsilon_end > p.dqn.epsilon_start:
+        raise ProfileError(
+            f"dqn.epsilon_end = {p.dqn.epsilon_end}: must not exceed dqn.epsilon_start"
+        )
     need = p.vehicles.length_m + p.vehicles.min_gap_m + 0.5
     if p.sim.insertion_slot_m < need:
         raise ProfileError(

@@ -51,7 +51,14 @@ class StepState:
 
 
 class Controller(Protocol):
-    """Chooses lane changes for the AVs it controls (the DQN); the baseline has none."""
+    """Chooses lane changes for the AVs it controls (the DQN); the baseline has none.
+
+    From the end of the loading period on, its `agents` (vehicle indices) make no lane change of
+    their own (their LC2013 decisions are off, SUMO's safety checks stay on) and change lane
+    only when `act` says so.
+    """
+
+    agents: np.ndarray
 
     def act(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
         """(action int8, reward float32) per vehicle index; -1 / NaN where no decision is made."""
@@ -172,6 +179,9 @@ class EpisodeStats:
     rows: int
     lane_changes: int
     wall_s: float
+    sumo_s: float  # stepping SUMO, reading vehicles, setting headways and lane changes
+    control_s: float  # the controller's decisions (states, network, learning)
+    write_s: float  # filling the buffer, building record batches, writing the lake
 
 
 def sumo_args(profile: Profile, seed: int, extra: tuple[str, ...] = ()) -> list[str]:
@@ -256,8 +266,9 @@ def run_episode(
     controller: Controller | None = None,
     progress: Callable[[float], None] | None = None,
     observer: Callable[[StepState], None] | None = None,
+    sim_s: float | None = None,
 ) -> tuple[EpisodeStats, list[str]]:
-    """Simulate one episode, handing each full record batch of steps to `write`.
+    """Simulate one episode of `sim_s` (default: the profile's), handing record batches to `write`.
 
     `observer` (tests, replays) sees every step after headways are set; `progress` gets the
     simulation time every 50 s.
@@ -283,7 +294,16 @@ def run_episode(
         prev_lane = draws.depart_lane.copy()
         rows = lane_changes = 0
         next_progress = 50.0
-        for k in range(1, profile.n_steps + 1):
+        n_steps = round((sim_s or sim.sim_s) / sim.step_s)
+        set_lane_change_mode, change_lane = (
+            native.vehicle_setLaneChangeMode,
+            native.vehicle_changeLane,
+        )
+        controlling = False
+        clock = time.perf_counter
+        sumo_s = control_s = write_s = 0.0
+        for k in range(1, n_steps + 1):
+            t0 = clock()
             libsumo.simulationStep()
             t = k * sim.step_s
             if vehicle.getIDCount() < n:
@@ -325,15 +345,32 @@ def run_episode(
             )
             prev_lane = lane
             action = reward = None
+            t1 = clock()
+            sumo_s += t1 - t0
             if controller is not None and t >= sim.loading_s:
+                if not controlling:  # control starts after the loading period
+                    for i in controller.agents:
+                        set_lane_change_mode(ids[i], profile.dqn.lane_change_mode)
+                    controlling = True
                 action, reward = controller.act(state)
+                # A request lasting half a step is tried in the coming step only: one lasting a
+                # whole step stays pending into the next, and a blocked change would then be
+                # carried out one step late, after the AV had already chosen to keep its lane.
+                for i in np.flatnonzero(action == ACTION_LEFT):
+                    change_lane(ids[i], int(lane[i]) + 1, 0.5 * sim.step_s)
+                for i in np.flatnonzero(action == ACTION_RIGHT):
+                    change_lane(ids[i], int(lane[i]) - 1, 0.5 * sim.step_s)
+            t2 = clock()
+            control_s += t2 - t1
             if observer is not None:
                 observer(state)
+            t2 = clock()
             buffer.append(state, action, reward)
             lane_changes += int(np.count_nonzero(state.lane_change))
             if buffer.full:
                 rows += buffer.used * n
                 write(buffer.take())
+            write_s += clock() - t2
             if progress is not None and t >= next_progress:
                 progress(t)
                 next_progress += 50.0
@@ -342,6 +379,12 @@ def run_episode(
             write(buffer.take())
     finally:
         libsumo.close()
-    return EpisodeStats(
-        rows=rows, lane_changes=lane_changes, wall_s=time.perf_counter() - wall0
-    ), ids
+    stats = EpisodeStats(
+        rows=rows,
+        lane_changes=lane_changes,
+        wall_s=time.perf_counter() - wall0,
+        sumo_s=sumo_s,
+        control_s=control_s,
+        write_s=write_s,
+    )
+    return stats, ids

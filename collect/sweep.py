@@ -7,6 +7,7 @@ whatever the number of workers, and a rerun skips what is already committed.
 
 from __future__ import annotations
 
+import functools
 import multiprocessing as mp
 import os
 import queue
@@ -20,6 +21,7 @@ from tqdm import tqdm
 from collect.episode import collect_episode
 from collect.profile import Profile
 from collect.scenario import eval_seed
+from collect.train import evaluate_episode, train_scenario
 
 
 @dataclass(frozen=True)
@@ -35,10 +37,18 @@ class Job:
 
 
 def plan(profile: Profile, scenarios: tuple[str, ...], phases: tuple[str, ...]) -> list[Job]:
+    """Training jobs first (the longest), then evaluation (after its training) and baseline."""
     jobs: list[Job] = []
+    evaluations = range(profile.eval.episodes)
     for scenario in scenarios:
+        if "train" in phases:
+            jobs.append(Job("train", scenario, tuple(range(profile.train.episodes))))
+    for scenario in scenarios:
+        after = (f"train/{scenario}/0",) if "train" in phases else ()
+        if "eval" in phases:
+            jobs += [Job("eval", scenario, (e,), after) for e in evaluations]
         if "baseline" in phases:
-            jobs += [Job("baseline", scenario, (e,)) for e in range(profile.eval.episodes)]
+            jobs += [Job("baseline", scenario, (e,)) for e in evaluations]
     return jobs
 
 
@@ -56,33 +66,36 @@ _progress_queue: Any = None
 def _init_worker(progress_queue: Any) -> None:
     global _progress_queue
     _progress_queue = progress_queue
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, Any] | None]:
     """Run one job in this process; returns one result per episode (None where skipped)."""
+
+    def progress(episode: int, t: float | None) -> None:
+        if _progress_queue is not None:
+            _progress_queue.put((job.phase, job.scenario, episode, t))
+
+    if job.phase == "train":
+        return train_scenario(profile, lake, run, job.scenario, progress)
     results = []
     for episode in job.episodes:
-        seed = eval_seed(profile, episode)
-
-        def progress(t: float, episode: int = episode) -> None:
-            if _progress_queue is not None:
-                _progress_queue.put((job.phase, job.scenario, episode, t))
-
-        results.append(
-            collect_episode(
-                profile, lake, run, job.phase, job.scenario, episode, seed, progress=progress
+        report = functools.partial(progress, episode)
+        if job.phase == "eval":
+            result = evaluate_episode(profile, lake, run, job.scenario, episode, report)
+        else:
+            seed = eval_seed(profile, episode)
+            result = collect_episode(
+                profile, lake, run, job.phase, job.scenario, episode, seed, progress=report
             )
-        )
-        if _progress_queue is not None:
-            _progress_queue.put((job.phase, job.scenario, episode, None))
+        results.append(result)
+        progress(episode, None)
     return results
 
 
 def run_sweep(profile: Profile, lake: Path, run: str, jobs: list[Job], workers: int) -> Summary:
     """Run `jobs` on a pool of `workers` processes, with a progress bar over simulated time."""
     summary = Summary()
-    total_s = sum(len(j.episodes) for j in jobs) * profile.sim.sim_s
+    total_s = sum(len(j.episodes) * profile.episode_s(j.phase) for j in jobs)
     ctx = mp.get_context("spawn")  # libsumo must not be inherited through fork
     manager = ctx.Manager()
     progress_queue = manager.Queue()
@@ -107,7 +120,7 @@ def run_sweep(profile: Profile, lake: Path, run: str, jobs: list[Job], workers: 
                     running[pool.submit(run_job, profile, lake, run, job)] = job
                     del pending[key]
             done, _ = wait(list(running), timeout=0.2, return_when=FIRST_COMPLETED)
-            _drain(progress_queue, done_s, bar, profile.sim.sim_s)
+            _drain(progress_queue, done_s, bar, profile)
             for future in done:
                 job = running.pop(future)
                 finished.add(job.key)
@@ -118,10 +131,10 @@ def run_sweep(profile: Profile, lake: Path, run: str, jobs: list[Job], workers: 
                         f"{job.phase} {job.scenario} episode {job.episodes}: {e}"
                     )
                     for a in job.episodes:
-                        done_s[(job.phase, job.scenario, a)] = profile.sim.sim_s
+                        done_s[(job.phase, job.scenario, a)] = profile.episode_s(job.phase)
                     continue
                 for episode, result in zip(job.episodes, results, strict=True):
-                    done_s[(job.phase, job.scenario, episode)] = profile.sim.sim_s
+                    done_s[(job.phase, job.scenario, episode)] = profile.episode_s(job.phase)
                     if result is None:
                         summary.skipped += 1
                     else:
@@ -134,12 +147,13 @@ def run_sweep(profile: Profile, lake: Path, run: str, jobs: list[Job], workers: 
     return summary
 
 
-def _drain(progress_queue: Any, done_s: dict, bar: tqdm, sim_s: float) -> None:
+def _drain(progress_queue: Any, done_s: dict, bar: tqdm, profile: Profile) -> None:
     while True:
         try:
             phase, scenario, episode, t = progress_queue.get_nowait()
         except queue.Empty:
             return
+        sim_s = profile.episode_s(phase)
         done_s[(phase, scenario, episode)] = sim_s if t is None else t
         bar.set_postfix_str(
             f"{scenario} {phase} ep {episode} t={sim_s if t is None else t:.0f}s", refresh=False

@@ -234,3 +234,16 @@ def write_run(lake: Path, run: str, profile: dict[str, Any]) -> dict[str, Any]:
     temp.write_text(json.dumps(record, indent=2, sort_keys=True))
     _publish(temp, path)
     return record
+
+
+def retract_episode(lake: Path, run: str, phase: str, scenario: str, episode: int) -> bool:
+    """Withdraw a committed episode: its record goes first (the episode vanishes at once), then
+    its files. Used when a resumed training redoes episodes its checkpoint does not include."""
+    record = episode_file(lake, "episodes", run, phase, scenario, episode)
+    if not record.exists():
+        return False
+    record.unlink()
+    _fsync_dir(record.parent)
+    for table in ("steps", "vehicles"):
+        episode_file(lake, table, run, phase, scenario, episode).unlink(missing_ok=True)
+    return True

@@ -17,7 +17,7 @@ import pytest
 from conftest import ROOT, run_cli
 
 from collect.profile import load_profile
-from collect.scenario import eval_seed
+from collect.scenario import eval_seed, train_seed
 from collect.sim import import_libsumo
 from lake.catalog import connect
 from lake.check import check_lake
@@ -29,39 +29,54 @@ SMOKE = load_profile("smoke")
 def test_every_file_has_the_contract_schema(smoke_lake: Path) -> None:
     for table in TABLES:
         files = sorted((smoke_lake / table).glob("**/*.parquet"))
-        assert len(files) == len(SMOKE.scenarios) * SMOKE.eval.episodes
+        per_scenario = 2 * SMOKE.eval.episodes + SMOKE.train.episodes  # baseline, eval, train
+        assert len(files) == len(SMOKE.scenarios) * per_scenario
         for f in files:
             assert pq.read_schema(f).equals(SCHEMAS[table]), f
     assert (smoke_lake / "runs" / "run=smoke" / "run.json").exists()
 
 
 def test_rows_are_vehicles_times_steps(smoke_lake: Path) -> None:
+    phases = (
+        ("baseline", range(SMOKE.eval.episodes), eval_seed),
+        ("eval", range(SMOKE.eval.episodes), eval_seed),
+        ("train", range(SMOKE.train.episodes), train_seed),
+    )
     with connect(smoke_lake) as con:
-        rows = con.sql(
-            "select e.scenario, e.episode, e.rows, e.n_vehicles, e.seed, "
-            "(select count(*) from steps s where s.scenario = e.scenario "
-            "and s.phase = e.phase and s.episode = e.episode) as counted, "
-            "(select count(distinct t) from steps s where s.scenario = e.scenario "
-            "and s.phase = e.phase and s.episode = e.episode) as steps "
-            "from episodes e order by all"
-        ).fetchall()
-    assert len(rows) == 4
-    for _scenario, episode, n_rows, n_vehicles, seed, counted, steps in rows:
-        assert steps == SMOKE.n_steps
-        assert n_rows == counted == n_vehicles * SMOKE.n_steps
-        assert seed == eval_seed(SMOKE, episode)
+        for phase, episodes, seed_of in phases:
+            rows = con.execute(
+                "select e.scenario, e.episode, e.rows, e.n_vehicles, e.seed, "
+                "(select count(*) from steps s where s.scenario = e.scenario "
+                "and s.phase = e.phase and s.episode = e.episode) as counted, "
+                "(select count(distinct t) from steps s where s.scenario = e.scenario "
+                "and s.phase = e.phase and s.episode = e.episode) as steps "
+                "from episodes e where phase = ? order by all",
+                [phase],
+            ).fetchall()
+            assert len(rows) == len(SMOKE.scenarios) * len(episodes)
+            for _scenario, episode, n_rows, n_vehicles, seed, counted, steps in rows:
+                assert steps == SMOKE.n_steps(phase)
+                assert n_rows == counted == n_vehicles * SMOKE.n_steps(phase)
+                assert seed == seed_of(SMOKE, episode)
 
 
 def test_catalog_reads_partitions_with_keys_from_any_directory(smoke_lake: Path, tmp_path) -> None:
     query = (
         "select run, phase, scenario, count(distinct episode) as episodes from steps "
-        "group by all order by scenario"
+        "group by all order by scenario, phase"
     )
     result = run_cli("lake", "--lake", str(smoke_lake.resolve()), "sql", query, cwd=tmp_path)
     assert "d25_av50" in result.stdout and "d70_av75" in result.stdout
     con = duckdb.connect(str(smoke_lake / "catalog.duckdb"), read_only=True)
     got = con.sql(query).fetchall()
-    assert got == [("smoke", "baseline", s, 2) for s in sorted(SMOKE.scenarios)]
+    counts = {
+        "baseline": SMOKE.eval.episodes,
+        "eval": SMOKE.eval.episodes,
+        "train": SMOKE.train.episodes,
+    }
+    assert got == [
+        ("smoke", p, s, counts[p]) for s in sorted(SMOKE.scenarios) for p in sorted(counts)
+    ]
     types = dict(con.sql("select column_name, column_type from (describe steps)").fetchall())
     assert types["cls"] == "VARCHAR" and types["t"] == "FLOAT" and types["lane"] == "TINYINT"
     con.close()
@@ -86,7 +101,9 @@ def test_data_tests_return_no_rows(smoke_lake: Path) -> None:
 def test_steps_hash_recomputes_from_the_file(smoke_lake: Path) -> None:
     report = check_lake(smoke_lake, hashes=True)
     assert report.ok, report.problems
-    assert report.episodes == 4
+    assert report.episodes == len(SMOKE.scenarios) * (
+        2 * SMOKE.eval.episodes + SMOKE.train.episodes
+    )
 
 
 def test_parquet_reads_and_writes_beside_libsumo(tmp_path: Path) -> None:
@@ -111,7 +128,7 @@ def test_worker_count_does_not_change_the_lake(smoke_lake: Path, tmp_path: Path)
     assert hashes(other) == hashes(smoke_lake)
     # a second run of the same collection skips everything and duplicates nothing
     again = run_cli("collect", "run", "--profile", "smoke", "--lake", str(other), "--workers", "1")
-    assert "0 episode(s) written, 4 already committed" in again.stdout
+    assert "0 episode(s) written, 14 already committed" in again.stdout
     assert hashes(other) == hashes(smoke_lake)
 
 
@@ -150,12 +167,14 @@ def test_a_killed_collection_leaves_no_partial_episode_and_resumes(tmp_path: Pat
 def test_an_orphan_steps_file_is_invisible_and_reported(smoke_lake: Path, tmp_path: Path) -> None:
     lake = tmp_path / "lake"
     shutil.copytree(smoke_lake, lake)
-    record = next((lake / "episodes").glob("**/episode-00001.parquet"))
+    record = lake / "episodes/run=smoke/phase=baseline/scenario=d70_av75/episode-00001.parquet"
     record.unlink()
     run_cli("lake", "--lake", str(lake), "catalog")
     with connect(lake) as con:
-        visible = con.execute("select count(distinct (scenario, episode)) from steps").fetchone()[0]
-    assert visible == 3
+        visible = con.execute(
+            "select count(distinct (scenario, episode)) from steps where phase = 'baseline'"
+        ).fetchone()[0]
+    assert visible == 2 * SMOKE.eval.episodes - 1
     result = run_cli("lake", "--lake", str(lake), "check", check=False)
     assert result.returncode == 1
     assert "no commit record" in result.stdout

@@ -1,0 +1,322 @@
+"""The self-interested DQN: one network shared by every AV, each AV rewarded by its own speed.
+
+Read top to bottom: the state vector, action masking, the network, the replay buffer, the
+epsilon and learning-rate schedules, the TD update, and the controller that plugs all of it
+into the simulation loop. No system-level objective and no coordination: each AV's transition
+is its own (s, a, r, s'), and all AVs share the network and the buffer.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from collect.profile import Dqn
+from collect.scenario import AV
+from collect.sim import ACTION_LEFT, ACTION_RIGHT, StepState
+
+OWN_FEATURES = 4  # x, y, u, l of the AV itself
+NEIGHBOUR_FEATURES = 5  # x, y, u, l, c of each vehicle within the sensing radius
+N_ACTIONS = 3  # keep, left, right
+
+
+def neighbour_slots(state_size: int) -> int:
+    """How many neighbours fit in the state vector after the AV's own features."""
+    return (state_size - OWN_FEATURES) // NEIGHBOUR_FEATURES
+
+
+def build_states(
+    s: StepState, agents: np.ndarray, cfg: Dqn, lanes: int, ring_m: float
+) -> np.ndarray:
+    """One state vector per agent (rows), float32 [len(agents), state_size].
+
+    Layout: the agent's own 4 features, then up to `neighbour_slots` neighbours within
+    `sensing_radius_m` (Euclidean, as the paper's circle), nearest first, 5 features each, then
+    zeros (padding, also for unused slots). Encodings:
+    - "relative" (default): own (x/R, y/R, u/v, l/(lanes-1)) with R the ring radius and v the
+      speed scale; each neighbour (signed distance along the ring / radius, lane offset /
+      (lanes-1), u/v, l/(lanes-1), c = +1 AV or -1 HV), so a padded slot (all zeros) never looks
+      like a vehicle;
+    - "absolute" (the paper's literal one): own (x, y, u, l) and neighbours (x, y, u, l, c with
+      c = 1 AV, 0 HV), in SI units and lane numbers.
+    """
+    n_slots = neighbour_slots(cfg.state_size)
+    out = np.zeros((len(agents), cfg.state_size), dtype=np.float32)
+    if len(agents) == 0:
+        return out
+    x, y, u = s.x_m, s.y_m, s.speed_mps
+    lane = s.lane.astype(np.float64)
+    dist = np.hypot(x[agents, None] - x[None, :], y[agents, None] - y[None, :])
+    dist[np.arange(len(agents)), agents] = np.inf  # an agent is not its own neighbour
+    dist[dist > cfg.sensing_radius_m] = np.inf
+    k = min(n_slots, dist.shape[1])
+    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
+    present = np.isfinite(np.take_along_axis(dist, order, axis=1))
+    is_av = (s.cls == AV).astype(np.float64)
+    top = max(lanes - 1, 1)
+    if cfg.state_encoding == "absolute":
+        own = np.stack([x[agents], y[agents], u[agents], lane[agents]], axis=1)
+        feats = np.stack([x[order], y[order], u[order], lane[order], is_av[order]], axis=2)
+    else:
+        radius = ring_m / (2 * math.pi)
+        v = cfg.speed_scale_mps
+        own = np.stack(
+            [x[agents] / radius, y[agents] / radius, u[agents] / v, lane[agents] / top], 1
+        )
+        ahead = (s.pos_m[order] - s.pos_m[agents, None] + ring_m / 2) % ring_m - ring_m / 2
+        feats = np.stack(
+            [
+                ahead / cfg.sensing_radius_m,
+                (lane[order] - lane[agents, None]) / top,
+                u[order] / v,
+                lane[order] / top,
+                2.0 * is_av[order] - 1.0,
+            ],
+            axis=2,
+        )
+    feats[~present] = 0.0
+    out[:, :OWN_FEATURES] = own
+    out[:, OWN_FEATURES : OWN_FEATURES + k * NEIGHBOUR_FEATURES] = feats.reshape(len(agents), -1)
+    return out
+
+
+def action_mask(lane: np.ndarray, lanes: int) -> np.ndarray:
+    """Which actions are possible, bool [n, 3]: no left from the leftmost, no right from lane 0."""
+    mask = np.ones((len(lane), N_ACTIONS), dtype=bool)
+    mask[:, ACTION_LEFT] = lane < lanes - 1
+    mask[:, ACTION_RIGHT] = lane > 0
+    return mask
+
+
+class QNetwork(nn.Module):
+    """Fully connected state_size - hidden... - 3, ReLU between layers."""
+
+    def __init__(self, state_size: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        width = state_size
+        for h in hidden:
+            layers += [nn.Linear(width, h), nn.ReLU()]
+            width = h
+        layers.append(nn.Linear(width, N_ACTIONS))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+def masked_argmax(q: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    return q.masked_fill(~mask, -torch.inf).argmax(dim=1)
+
+
+def masked_max(q: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    return q.masked_fill(~mask, -torch.inf).max(dim=1).values
+
+
+@dataclass
+class ReplayBuffer:
+    """A ring buffer of transitions (s, a, r, s', mask of s'), shared by all AVs."""
+
+    capacity: int
+    state_size: int
+    size: int = 0
+    _next: int = 0
+    s: np.ndarray = field(init=False)
+    a: np.ndarray = field(init=False)
+    r: np.ndarray = field(init=False)
+    s2: np.ndarray = field(init=False)
+    mask2: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.s = np.zeros((self.capacity, self.state_size), np.float32)
+        self.a = np.zeros(self.capacity, np.int64)
+        self.r = np.zeros(self.capacity, np.float32)
+        self.s2 = np.zeros((self.capacity, self.state_size), np.float32)
+        self.mask2 = np.zeros((self.capacity, N_ACTIONS), bool)
+
+    def add(
+        self, s: np.ndarray, a: np.ndarray, r: np.ndarray, s2: np.ndarray, mask2: np.ndarray
+    ) -> None:
+        for start in range(0, len(a), self.capacity):  # a batch larger than the buffer wraps
+            part = slice(start, start + self.capacity)
+            n = len(a[part])
+            idx = (self._next + np.arange(n)) % self.capacity
+            self.s[idx], self.a[idx], self.r[idx] = s[part], a[part], r[part]
+            self.s2[idx], self.mask2[idx] = s2[part], mask2[part]
+            self._next = (self._next + n) % self.capacity
+            self.size = min(self.size + n, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+        idx = rng.integers(0, self.size, batch_size)
+        return (
+            torch.from_numpy(self.s[idx]),
+            torch.from_numpy(self.a[idx]),
+            torch.from_numpy(self.r[idx]),
+            torch.from_numpy(self.s2[idx]),
+            torch.from_numpy(self.mask2[idx]),
+        )
+
+
+def epsilon(episode: int, start: float, end: float, decay: float) -> float:
+    """The paper's exploration rate: end + (start - end) · exp(-episode / decay)."""
+    return end + (start - end) * math.exp(-episode / decay)
+
+
+def learning_rate(episode: int, initial: float, decay: float) -> float:
+    """Adam's learning rate in `episode`: initial · decay^episode (exponential decay)."""
+    return initial * decay**episode
+
+
+def td_update(
+    online: QNetwork,
+    target: QNetwork,
+    optimizer: torch.optim.Optimizer,
+    batch: tuple[torch.Tensor, ...],
+    gamma: float,
+) -> float:
+    """One gradient step on the Huber TD loss; returns the loss before the step.
+
+    Episodes end by a time limit, not a terminal state, so every transition bootstraps.
+    """
+    s, a, r, s2, mask2 = batch
+    with torch.no_grad():
+        y = r + gamma * masked_max(target(s2), mask2)
+    q = online(s).gather(1, a[:, None]).squeeze(1)
+    loss = nn.functional.smooth_l1_loss(q, y)
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    return loss.item()
+
+
+def reward_parts(speed_mps: np.ndarray, lane_change: np.ndarray, cfg: Dqn) -> dict[str, np.ndarray]:
+    """The reward's parts, keyed like the profile's weights: w_speed·u and -w_lane_change·I."""
+    return {
+        "speed": cfg.w_speed * speed_mps,
+        "lane_change": -cfg.w_lane_change * (lane_change != 0),
+    }
+
+
+class Learner:
+    """The shared network, its target, optimiser and buffer, and the update counter."""
+
+    def __init__(self, cfg: Dqn, seed: int) -> None:
+        torch.manual_seed(seed)
+        self.cfg = cfg
+        self.online = QNetwork(cfg.state_size, cfg.hidden)
+        self.target = QNetwork(cfg.state_size, cfg.hidden)
+        self.target.load_state_dict(self.online.state_dict())
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.learning_rate)
+        self.buffer = ReplayBuffer(cfg.buffer_size, cfg.state_size)
+        self.updates = 0
+
+    def set_learning_rate(self, lr: float) -> None:
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+
+    def update(self, rng: np.random.Generator) -> float | None:
+        """One TD step if the buffer holds a batch; syncs the target every `target_sync_updates`."""
+        if self.buffer.size < self.cfg.batch_size:
+            return None
+        loss = td_update(
+            self.online,
+            self.target,
+            self.optimizer,
+            self.buffer.sample(self.cfg.batch_size, rng),
+            self.cfg.gamma,
+        )
+        self.updates += 1
+        if self.updates % self.cfg.target_sync_updates == 0:
+            self.target.load_state_dict(self.online.state_dict())
+        return loss
+
+    def state_dict(self) -> dict:
+        return {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.updates = state["updates"]
+
+
+class DqnController:
+    """Every AV's lane-change decision from the shared network (the `Controller` of collect.sim).
+
+    At each control step t the AV observes s_t, receives r_t = w_speed·u_t - w_lane_change·I_t
+    (I_t = 1 when its lane change completed in the step that ended at t), and chooses a_t,
+    epsilon-greedy among the possible actions. With `store`, (s_{t-1}, a_{t-1}, r_t, s_t) goes to
+    the buffer; with `update`, the network takes a TD step every `train_every_steps` steps.
+    """
+
+    def __init__(
+        self,
+        learner: Learner,
+        cls: np.ndarray,
+        lanes: int,
+        ring_m: float,
+        eps: float,
+        rng: np.random.Generator,
+        store: bool,
+        update: bool,
+    ) -> None:
+        self.learner, self.cfg = learner, learner.cfg
+        self.agents = np.flatnonzero(cls == AV)
+        self.lanes, self.ring_m = lanes, ring_m
+        self.eps, self.rng, self.store, self.update = eps, rng, store, update
+        self._prev: tuple[np.ndarray, np.ndarray] | None = None
+        self._steps = 0
+        self.losses: list[float] = []
+        self.total_reward = 0.0
+        self.reward_totals = {"speed": 0.0, "lane_change": 0.0}
+        self.state_s = self.network_s = 0.0  # time building states; in the network (act, learn)
+
+    def act(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
+        t0 = time.perf_counter()
+        agents = self.agents
+        states = build_states(state, agents, self.cfg, self.lanes, self.ring_m)
+        mask = action_mask(state.lane[agents], self.lanes)
+        parts = reward_parts(state.speed_mps[agents], state.lane_change[agents], self.cfg)
+        reward = parts["speed"] + parts["lane_change"]
+        for key, value in parts.items():
+            self.reward_totals[key] += float(value.sum())
+        self.total_reward += float(reward.sum())
+        if self.store and self._prev is not None:
+            prev_s, prev_a = self._prev
+            self.learner.buffer.add(prev_s, prev_a, reward, states, mask)
+        t1 = time.perf_counter()
+        self.state_s += t1 - t0
+        explore = self.rng.random(len(agents)) < self.eps
+        random_action = _random_valid(mask, self.rng)
+        with torch.no_grad():
+            greedy = masked_argmax(
+                self.learner.online(torch.from_numpy(states)), torch.from_numpy(mask)
+            )
+        chosen = np.where(explore, random_action, greedy.numpy()).astype(np.int8)
+        self._prev = (states, chosen.astype(np.int64))
+        self._steps += 1
+        if self.update and self._steps % self.cfg.train_every_steps == 0:
+            loss = self.learner.update(self.rng)
+            if loss is not None:
+                self.losses.append(loss)
+        self.network_s += time.perf_counter() - t1
+        actions = np.full(len(state.cls), -1, np.int8)
+        rewards = np.full(len(state.cls), np.nan, np.float32)
+        actions[agents], rewards[agents] = chosen, reward
+        return actions, rewards
+
+
+def _random_valid(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A uniformly random possible action per row of `mask`."""
+    weights = mask / mask.sum(axis=1, keepdims=True)
+    return (rng.random((len(mask), 1)) > np.cumsum(weights, axis=1)).sum(axis=1)
