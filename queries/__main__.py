@@ -144,7 +144,10 @@ def summary_command(args: argparse.Namespace) -> int:
             return _usage_error(
                 f"--run {run!r}: not in the lake; runs: {', '.join(runs) or '(none)'}"
             )
-        s = headline(benchmark(con, run, window=args.window, v0=args.v0))
+        if args.idm_run is not None and args.idm_run not in runs:
+            return _usage_error(f"--idm-run {args.idm_run!r}: not in the lake")
+        b = benchmark(con, run, window=args.window, v0=args.v0, idm_run=args.idm_run)
+        s = headline(b)
     if args.json:
         print(json.dumps(s, indent=2))
     else:
@@ -167,6 +170,9 @@ def main(argv: list[str] | None = None) -> int:
         help="Edie cells after the loading period (default) or in equilibrium windows only",
     )
     summary.add_argument("--v0", choices=V0_TREATMENTS, default="mean", help="v0 spread treatment")
+    summary.add_argument(
+        "--idm-run", help="run whose single-class scenarios check u_i(k) (default: --run)"
+    )
     summary.add_argument("--json", action="store_true", help="one JSON object instead of a table")
     summary.set_defaults(func=summary_command)
 

@@ -572,33 +572,44 @@ def surplus_points(game: Game, cells: pl.DataFrame, gains: pl.DataFrame) -> pl.D
 # The IDM check against single-class rings
 
 
-def idm_check(game: Game, cells: pl.DataFrame) -> pl.DataFrame:
-    """Baseline cells of single-class scenarios (AV share 0 or 100 %) against u_i(k).
+def idm_points(game: Game, cells: pl.DataFrame) -> pl.DataFrame:
+    """Baseline cells of single-class scenarios (AV share 0 % or 100 %) beside the class's u_i(k).
 
-    Per class: cells, mean error (simulated − model) and MAE [m/s]; empty without such scenarios.
+    One row per cell: `cls`, `scenario`, `rho_vpm`, the simulated `u_mps` and `model_u_mps`
+    (the paper's figure of the IDM fit per class); empty without such scenarios.
     """
-    rows = []
+    parts = []
     for cls, share, nominal in (("HV", 0, game.hv), ("AV", 100, game.av)):
-        c = cells.filter((pl.col("phase") == "baseline") & (pl.col("av_percent") == share))
-        c = c.filter(pl.col("u_mps").is_not_null() & pl.col("u_mps").is_not_nan())
-        if c.is_empty():
-            continue
-        err = c["u_mps"].to_numpy() - nominal.speed_mps(c["rho_vpm"].to_numpy())
-        rows.append(
-            {
-                "cls": cls,
-                "cells": len(c),
-                "mean_error_mps": float(err.mean()),
-                "mae_mps": float(np.abs(err).mean()),
-            }
+        c = cells.filter(
+            (pl.col("phase") == "baseline")
+            & (pl.col("av_percent") == share)
+            & pl.col("u_mps").is_not_null()
         )
-    schema = {
-        "cls": pl.String,
-        "cells": pl.Int64,
-        "mean_error_mps": pl.Float64,
-        "mae_mps": pl.Float64,
-    }
-    return pl.DataFrame(rows, schema=schema)
+        parts.append(
+            c.select(
+                pl.lit(cls).alias("cls"), "scenario", "episode", "rho_vpm", "u_mps"
+            ).with_columns(model_u_mps=pl.Series(nominal.speed_mps(c["rho_vpm"].to_numpy())))
+        )
+    return pl.concat(parts)
+
+
+def idm_check(points: pl.DataFrame) -> pl.DataFrame:
+    """Per class, from `idm_points`: cells, mean error (simulated − model) and MAE [m/s]."""
+    err = pl.col("u_mps") - pl.col("model_u_mps")
+    return (
+        points.group_by("cls")
+        .agg(cells=pl.len(), mean_error_mps=err.mean(), mae_mps=err.abs().mean())
+        .sort("cls", descending=True)
+    )
+
+
+def nominal_curves(game: Game, step_vpm: float = 0.5) -> pl.DataFrame:
+    """u_i(k) per class from 0 to the jam density, for drawing beside `idm_points`."""
+    parts = []
+    for cls, nominal in (("HV", game.hv), ("AV", game.av)):
+        k = np.arange(0.0, nominal.jam_density_vpm + step_vpm, step_vpm)
+        parts.append(pl.DataFrame({"cls": cls, "rho_vpm": k, "u_mps": nominal.speed_mps(k)}))
+    return pl.concat(parts)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -619,8 +630,12 @@ class Benchmark:
     surplus: pl.DataFrame
     regression: Regression | None
     pareto: dict[str, Any]
-    idm: pl.DataFrame
+    idm_points: pl.DataFrame
     window: str
+
+    @property
+    def idm(self) -> pl.DataFrame:
+        return idm_check(self.idm_points)
 
 
 def benchmark(
@@ -631,10 +646,15 @@ def benchmark(
     v0: V0Treatment = "mean",
     weights: tuple[float, float] = DEFAULT_WEIGHTS,
     min_cells: int = 10,
+    idm_run: str | None = None,
 ) -> Benchmark:
-    """Run every comparison of the paper's game section on one run of the lake."""
+    """Run every comparison of the paper's game section on one run of the lake.
+
+    The IDM check uses the single-class baseline scenarios of `idm_run` (default: `run`).
+    """
     game = run_game(con, run, v0)
     cells = load_cells(con, run, window=window)
+    idm_cells = cells if idm_run in (None, run) else load_cells(con, idm_run)
     drl, base = density_grid(cells, "eval"), density_grid(cells, "baseline")
     try:
         fit = fit_lambda_on_grid(game, drl, weights=weights)
@@ -658,7 +678,7 @@ def benchmark(
         surplus=surplus,
         regression=regression,
         pareto=pareto_min_tau(con, run),
-        idm=idm_check(game, cells),
+        idm_points=idm_points(game, idm_cells),
         window=window,
     )
 

@@ -15,9 +15,12 @@ from queries.benchmark import (
     first_order,
     fit_lambda,
     fundamental_diagrams,
+    idm_check,
+    idm_points,
     lambda_loss,
     load_cells,
     max_flow,
+    nominal_curves,
     pareto_min_tau,
     regress,
     second_order,
@@ -273,3 +276,27 @@ def test_summary_cli_on_the_smoke_lake(smoke_lake) -> None:
     assert "lambda*" in table and "max-flow gain 75% AV" in table
     missing = run_cli("queries", "summary", "--lake", str(smoke_lake), "--run", "x", check=False)
     assert missing.returncode == 2 and "not in the lake" in missing.stderr
+
+
+def test_idm_points_and_check_on_planted_single_class_cells() -> None:
+    rho = np.linspace(10.0, 100.0, 20)
+    hv = GAME.hv.speed_mps(rho) - 0.5
+    av = GAME.av.speed_mps(rho) + 0.25
+    cells = pl.DataFrame(
+        {
+            "phase": ["baseline"] * 40 + ["eval"],
+            "scenario": ["d40_av0"] * 20 + ["d40_av100"] * 20 + ["d40_av0"],
+            "av_percent": [0] * 20 + [100] * 20 + [0],
+            "episode": [0] * 41,
+            "rho_vpm": np.r_[rho, rho, 50.0],
+            "u_mps": np.r_[hv, av, 99.0],
+        }
+    )
+    points = idm_points(GAME, cells)
+    assert len(points) == 40
+    check = {r["cls"]: r for r in idm_check(points).iter_rows(named=True)}
+    assert check["HV"]["mean_error_mps"] == pytest.approx(-0.5, abs=1e-9)
+    assert check["AV"]["mae_mps"] == pytest.approx(0.25, abs=1e-9) and check["AV"]["cells"] == 20
+    curves = nominal_curves(GAME)
+    assert curves.filter(pl.col("cls") == "HV")["u_mps"][0] == pytest.approx(21.25)
+    assert curves.filter(pl.col("cls") == "AV")["u_mps"][-1] == 0.0

@@ -60,3 +60,26 @@ def test_idm_nominal_speed_against_a_simulated_single_class_ring(scenario: str) 
     if scenario != "d90_av100":  # stop-and-go waves: vehicles are rarely at equilibrium there
         assert abs(gap_residual_m) < 0.15
     assert 0.90 * model_mps <= speed_mps <= 1.01 * model_mps, (density_vpm, speed_mps, model_mps)
+
+
+def test_idm_check_from_edie_cells_of_a_collected_single_class_run(tmp_path) -> None:
+    """The same check through the lake: collect, Edie cells, `idm_points`, `summary --json`."""
+    import json
+
+    from conftest import run_cli
+
+    profile = tmp_path / "idm.toml"
+    profile.write_text(
+        'name = "idm"\nscenarios = ["d55_av0", "d55_av100"]\nphases = ["baseline"]\n'
+        "[sim]\nsim_s = 300.0\n[eval]\nepisodes = 1\n"
+    )
+    lake = tmp_path / "lake"
+    run_cli("collect", "run", "--profile", str(profile), "--lake", str(lake), "--workers", "2")
+    out = json.loads(run_cli("queries", "summary", "--lake", str(lake), "--json").stdout)
+    check = {c["cls"]: c for c in out["idm_check"]}
+    # 4 sections × 24 intervals: whole 8 s cells starting at 104 s (after loading) to 288 s
+    assert set(check) == {"HV", "AV"} and check["HV"]["cells"] == 4 * 24
+    for cls in ("HV", "AV"):
+        model = float((GAME.hv if cls == "HV" else GAME.av).speed_mps(55.25))
+        assert -0.10 * model <= check[cls]["mean_error_mps"] <= 0.01 * model
+    assert out["lambda"] is None  # no eval phase in this run
