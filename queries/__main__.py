@@ -146,12 +146,22 @@ def summary_command(args: argparse.Namespace) -> int:
             )
         if args.idm_run is not None and args.idm_run not in runs:
             return _usage_error(f"--idm-run {args.idm_run!r}: not in the lake")
-        b = benchmark(con, run, window=args.window, v0=args.v0, idm_run=args.idm_run)
+        b = benchmark(
+            con,
+            run,
+            window=args.window,
+            v0=args.v0,
+            idm_run=args.idm_run,
+            surplus_level=args.surplus_level,
+        )
         s = headline(b)
     if args.json:
         print(json.dumps(s, indent=2))
     else:
-        print(f"run {run}, lake {lake}, window {s['window']}, v0 {s['v0']}, cells {s['cells']}")
+        print(
+            f"run {run}, lake {lake}, window {s['window']}, v0 {s['v0']}, "
+            f"surplus points per {s['surplus_level']}, cells {s['cells']}"
+        )
         print(_table(_summary_rows(s)))
     return 0
 
@@ -170,6 +180,12 @@ def main(argv: list[str] | None = None) -> int:
         help="Edie cells after the loading period (default) or in equilibrium windows only",
     )
     summary.add_argument("--v0", choices=V0_TREATMENTS, default="mean", help="v0 spread treatment")
+    summary.add_argument(
+        "--surplus-level",
+        choices=("cell", "step"),
+        default="cell",
+        help="surplus regression points: per eval Edie cell (default) or per eval step",
+    )
     summary.add_argument(
         "--idm-run", help="run whose single-class scenarios check u_i(k) (default: --run)"
     )

@@ -20,7 +20,8 @@ Choices where the paper is silent (also in the closing note of issue 5):
   flow is reported beside it.
 - Surplus against spatial organisation gain: one point per eval Edie cell: the surplus (%) at
   the cell's rounded class densities, against the mean `spatial_org_gain.gain` of the same
-  episode over the cell's steps.
+  episode over the cell's steps (`surplus_level="step"`: one point per eval step instead, the
+  surplus at the ring's class densities, which a closed ring fixes per scenario).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ PAPER = {
     "mae_av": 2.70,
     "mae_weighted": 3.10,
     "max_flow_gain_vph_lane": {25: 90.0, 50: 130.0, 75: 98.0},
-    "pareto_min_tau": {"HV": 0.01, "both": 0.04},
+    "pareto_min_tau": {"HV": 0.01, "AV": 0.04, "both": 0.04},  # AV: implied by HV and both
     "regression": {"slope": 2.34, "intercept": 3.18, "p_value": 0.0, "r": 0.53},
 }
 
@@ -177,6 +178,54 @@ def load_cell_gains(
 ) -> pl.DataFrame:
     """Mean spatial organisation gain per eval episode and Edie interval (the cell's steps)."""
     return _frame(con, _GAIN_SQL, {"run": run, "dt_s": dt_s, "from_s": from_s})
+
+
+_STEP_GAIN_SQL = """
+with gains as (
+    select
+        run,
+        scenario,
+        episode,
+        t,
+        gain
+    from spatial_org_gain()
+    where run = $run and t >= $from_s
+),
+
+densities as (
+    select
+        e.run,
+        e.scenario,
+        e.episode,
+        (e.n_vehicles - e.n_av) / (c.lanes * c.ring_m) * 1609.344 as rho_hv_vpm,
+        e.n_av / (c.lanes * c.ring_m) * 1609.344 as rho_av_vpm
+    from episodes as e
+    inner join config as c using (run)
+    where e.run = $run and e.phase = 'eval'
+),
+
+final as (
+    select
+        g.run,
+        g.scenario,
+        g.episode,
+        g.t,
+        d.rho_hv_vpm,
+        d.rho_av_vpm,
+        g.gain
+    from gains as g
+    inner join densities as d using (run, scenario, episode)
+)
+
+select * from final order by all
+"""
+
+
+def load_step_gains(
+    con: duckdb.DuckDBPyConnection, run: str, *, from_s: float = 100.0
+) -> pl.DataFrame:
+    """Spatial organisation gain per eval episode and step, with the ring's class densities."""
+    return _frame(con, _STEP_GAIN_SQL, {"run": run, "from_s": from_s})
 
 
 def pareto_min_tau(con: duckdb.DuckDBPyConnection, run: str) -> dict[str, Any]:
@@ -555,8 +604,14 @@ def regress(x: Sequence[float], y: Sequence[float]) -> Regression:
     )
 
 
+SURPLUS_LEVELS = ("cell", "step")
+
+
 def surplus_points(game: Game, cells: pl.DataFrame, gains: pl.DataFrame) -> pl.DataFrame:
-    """Per eval cell: the predicted surplus [%] at its rounded class densities, and the gain."""
+    """Per eval cell: the predicted surplus [%] at its rounded class densities, and the gain.
+
+    `gains`: `load_cell_gains`, the episode's mean gain over the cell's steps.
+    """
     drl = cells.filter(pl.col("phase") == "eval").with_columns(
         rho_hv=_round_half_up("rho_hv_vpm"), rho_av=_round_half_up("rho_av_vpm")
     )
@@ -566,6 +621,15 @@ def surplus_points(game: Game, cells: pl.DataFrame, gains: pl.DataFrame) -> pl.D
     return joined.select(
         "scenario", "episode", "section", "t0_s", "rho_hv", "rho_av", "rho_vpm", "gain"
     ).with_columns(surplus_pct=100.0 * e.surplus)
+
+
+def surplus_points_by_step(game: Game, step_gains: pl.DataFrame) -> pl.DataFrame:
+    """Per eval step: the surplus [%] at the ring's class densities (fixed per scenario on a
+    closed ring) and the gain at that step. `step_gains`: `load_step_gains`."""
+    e = game.solve(step_gains["rho_hv_vpm"].to_numpy(), step_gains["rho_av_vpm"].to_numpy())
+    return step_gains.with_columns(
+        rho_vpm=pl.col("rho_hv_vpm") + pl.col("rho_av_vpm"), surplus_pct=100.0 * e.surplus
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -632,6 +696,7 @@ class Benchmark:
     pareto: dict[str, Any]
     idm_points: pl.DataFrame
     window: str
+    surplus_level: str
 
     @property
     def idm(self) -> pl.DataFrame:
@@ -647,10 +712,13 @@ def benchmark(
     weights: tuple[float, float] = DEFAULT_WEIGHTS,
     min_cells: int = 10,
     idm_run: str | None = None,
+    surplus_level: str = "cell",
 ) -> Benchmark:
     """Run every comparison of the paper's game section on one run of the lake.
 
-    The IDM check uses the single-class baseline scenarios of `idm_run` (default: `run`).
+    The IDM check uses the single-class baseline scenarios of `idm_run` (default: `run`); the
+    surplus regression has one point per eval Edie cell (`surplus_level="cell"`) or per eval
+    step at the ring's class densities (`"step"`).
     """
     game = run_game(con, run, v0)
     cells = load_cells(con, run, window=window)
@@ -662,7 +730,14 @@ def benchmark(
         fit = None
     lam = fit.lam if fit is not None else PAPER["lambda"]
     first = first_order(game, drl, base, lam)
-    surplus = surplus_points(game, cells, load_cell_gains(con, run))
+    if surplus_level == "cell":
+        surplus = surplus_points(game, cells, load_cell_gains(con, run))
+    elif surplus_level == "step":
+        surplus = surplus_points_by_step(game, load_step_gains(con, run))
+    else:
+        raise ValueError(
+            f"surplus_level = {surplus_level!r}: must be one of {', '.join(SURPLUS_LEVELS)}"
+        )
     try:
         regression = regress(surplus["gain"].to_numpy(), surplus["surplus_pct"].to_numpy())
     except ValueError:
@@ -680,6 +755,7 @@ def benchmark(
         pareto=pareto_min_tau(con, run),
         idm_points=idm_points(game, idm_cells),
         window=window,
+        surplus_level=surplus_level,
     )
 
 
@@ -711,6 +787,7 @@ def headline(b: Benchmark) -> dict[str, Any]:
         {
             "run": b.run,
             "window": b.window,
+            "surplus_level": b.surplus_level,
             "v0": b.game.hv.v0,
             "scaling_b": list(b.game.b),
             "cells": {p: int((b.cells["phase"] == p).sum()) for p in ("eval", "baseline")},

@@ -24,6 +24,8 @@ from queries.benchmark import (
     pareto_min_tau,
     regress,
     second_order,
+    surplus_points,
+    surplus_points_by_step,
 )
 from queries.game import VPM_MPS_TO_VPH, default_game
 
@@ -300,3 +302,27 @@ def test_idm_points_and_check_on_planted_single_class_cells() -> None:
     curves = nominal_curves(GAME)
     assert curves.filter(pl.col("cls") == "HV")["u_mps"][0] == pytest.approx(21.25)
     assert curves.filter(pl.col("cls") == "AV")["u_mps"][-1] == 0.0
+
+
+def test_surplus_points_join_cells_to_gains_at_rounded_densities() -> None:
+    e = GAME.solve(np.array([20.4, 30.6, 0.2]), np.array([10.5, 20.0, 30.0]))
+    cells = _cells("eval", e)  # t0_s = 0, 1, 2
+    gains = pl.DataFrame(
+        {
+            "run": "r",
+            "scenario": "d40_av50",
+            "episode": 0,
+            "t0_s": [0.0, 1.0, 2.0],
+            "gain": [0.1, 0.2, 0.3],
+        }
+    )
+    points = surplus_points(GAME, cells, gains)
+    assert points["rho_hv"].to_list() == [20, 31]  # the third cell has no HVs once rounded
+    assert points["gain"].to_list() == [0.1, 0.2]
+    expected = 100 * GAME.solve(np.array([20.0, 31.0]), np.array([11.0, 20.0])).surplus
+    np.testing.assert_allclose(points["surplus_pct"].to_numpy(), expected)
+    steps = pl.DataFrame(
+        {"rho_hv_vpm": [10.0, 10.0], "rho_av_vpm": [30.0, 30.0], "gain": [0.0, 1.0]}
+    )
+    by_step = surplus_points_by_step(GAME, steps)
+    assert by_step["surplus_pct"][0] == pytest.approx(100 * float(GAME.solve(10.0, 30.0).surplus))
