@@ -9,20 +9,27 @@ and the median is kept.
 
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
+import torch
 
+from collect.dqn import DqnController, Learner, epsilon
 from collect.episode import collect_episode
 from collect.network import build_network, sumo_binary
 from collect.profile import Profile, load_profile
-from collect.scenario import HV, draw_vehicles, eval_seed
+from collect.scenario import HV, draw_vehicles, eval_seed, train_seed
+from collect.sim import run_episode
+from collect.train import network_seed
 from lake.bench import figure, print_figures, record_figures
 from lake.schema import episode_file
+from lake.writer import EpisodeWriter
 
 SCENARIO = "d70_av75"
 REPEATS = 3
@@ -112,8 +119,85 @@ def collector_figures() -> list[dict]:
     ]
 
 
+def _dqn_episode(profile: Profile, lake: Path, phase: str, seed: int, eps: float, learn: bool):
+    """One d70_av75 episode under DQN control, written to `lake`; (stats, controller)."""
+    torch.set_num_threads(profile.dqn.torch_threads)
+    learner = Learner(profile.dqn, network_seed(profile, SCENARIO))
+    draws = draw_vehicles(profile, SCENARIO, seed)
+    controller = DqnController(
+        learner, draws.cls, profile.ring.lanes, profile.ring.length_m, eps,
+        np.random.default_rng(seed), store=learn, update=learn,
+    )  # fmt: skip
+    if learn:  # a buffer as full as mid-training, so every step makes an update
+        warm = DqnController(
+            learner, draws.cls, profile.ring.lanes, profile.ring.length_m, 1.0,
+            np.random.default_rng(seed + 1), store=True, update=False,
+        )  # fmt: skip
+        run_episode(profile, draws, seed + 1, 0, lambda batch: None, controller=warm, sim_s=300.0)
+    with EpisodeWriter(lake, "bench", phase, SCENARIO, 0) as writer:
+        stats, _ = run_episode(profile, draws, seed, 0, writer.write_steps, controller=controller)
+        writer.abort()
+    return stats, controller
+
+
+def dqn_figures() -> list[dict]:
+    """Training and evaluation speed for d70_av75, where time goes, and the paper's wall time."""
+    profile = load_profile("paper").with_overrides(scenarios=(SCENARIO,))
+    cfg = profile.dqn
+    mid = epsilon(
+        cfg.epsilon_decay_episodes, cfg.epsilon_start, cfg.epsilon_end, cfg.epsilon_decay_episodes
+    )
+    with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
+        train, train_c = _dqn_episode(
+            profile, Path(tmp), "train", train_seed(profile, 300), mid, True
+        )
+        evaluate, eval_c = _dqn_episode(
+            profile, Path(tmp), "eval", eval_seed(profile, 0), 0.0, False
+        )
+    train_rate = profile.n_steps("train") / train.wall_s
+    eval_rate = profile.n_steps("eval") / evaluate.wall_s
+    figures = [
+        figure("train_steps_per_s", train_rate, "sim-steps/s", eval_rate, "-"),
+        figure("eval_steps_per_s", eval_rate, "sim-steps/s", train_rate, "-"),
+        figure("train_vs_eval_steps", train_rate / eval_rate, "ratio", 1.0, "-"),
+    ]
+    for name, stats, c in (("train", train, train_c), ("eval", evaluate, eval_c)):
+        for part, seconds in (
+            ("sumo", stats.sumo_s),
+            ("states", c.state_s),
+            ("network", c.network_s),
+            ("lake_write", stats.write_s),
+        ):
+            figures.append(
+                figure(f"{name}_share_{part}", seconds / stats.wall_s, "share", 1.0, "-")
+            )
+    # The paper's profile: each scenario trains 2000 episodes, then evaluates 10 and runs 10
+    # baseline episodes; all priced at d70_av75 (the densest scenario, so an upper bound), on
+    # this machine's cores.
+    paper = load_profile("paper")
+    baseline_s = statistics.median(_baseline_walls(profile))
+    evaluation_s = paper.eval.episodes * (evaluate.wall_s + baseline_s)
+    per_scenario = paper.train.episodes * train.wall_s + evaluation_s
+    cores = os.cpu_count() or 1
+    hours = len(paper.scenarios) * per_scenario / min(cores, len(paper.scenarios)) / 3600
+    figures.append(figure("paper_profile_projected_wall_h", hours, "h", per_scenario / 3600, "-"))
+    return figures
+
+
+def _baseline_walls(profile: Profile) -> list[float]:
+    with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
+        walls = []
+        for r in range(2):
+            t0 = time.perf_counter()
+            collect_episode(
+                profile, Path(tmp) / str(r), "bench", "baseline", SCENARIO, 0, eval_seed(profile, 0)
+            )
+            walls.append(time.perf_counter() - t0)
+    return walls
+
+
 def main() -> None:
-    figures = collector_figures()
+    figures = collector_figures() + dqn_figures()
     print_figures(figures)
     record_figures(figures)
 
