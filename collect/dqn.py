@@ -46,42 +46,46 @@ def build_states(
       c = 1 AV, 0 HV), in SI units and lane numbers.
     """
     n_slots = neighbour_slots(cfg.state_size)
-    out = np.zeros((len(agents), cfg.state_size), dtype=np.float32)
-    if len(agents) == 0:
+    m = len(agents)
+    out = np.zeros((m, cfg.state_size), dtype=np.float32)
+    if m == 0:
         return out
     x, y, u = s.x_m, s.y_m, s.speed_mps
     lane = s.lane.astype(np.float64)
-    dist = np.hypot(x[agents, None] - x[None, :], y[agents, None] - y[None, :])
-    dist[np.arange(len(agents)), agents] = np.inf  # an agent is not its own neighbour
-    dist[dist > cfg.sensing_radius_m] = np.inf
-    k = min(n_slots, dist.shape[1])
-    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
-    present = np.isfinite(np.take_along_axis(dist, order, axis=1))
-    is_av = (s.cls == AV).astype(np.float64)
+    d2 = np.square(x[agents, None] - x[None, :]) + np.square(y[agents, None] - y[None, :])
+    d2[np.arange(m), agents] = np.inf  # an agent is not its own neighbour
+    d2[d2 > cfg.sensing_radius_m**2] = np.inf
+    k = min(n_slots, d2.shape[1])
+    # the k nearest of each row, then in order of distance (ties by vehicle index)
+    nearest = (
+        np.argpartition(d2, k - 1, axis=1)[:, :k]
+        if k < d2.shape[1]
+        else np.tile(np.arange(d2.shape[1]), (m, 1))
+    )
+    near_d2 = np.take_along_axis(d2, nearest, axis=1)
+    rank = np.lexsort((nearest, near_d2), axis=1)
+    order = np.take_along_axis(nearest, rank, axis=1)
+    present = np.isfinite(np.take_along_axis(near_d2, rank, axis=1))
+    is_av = s.cls == AV
     top = max(lanes - 1, 1)
     if cfg.state_encoding == "absolute":
         own = np.stack([x[agents], y[agents], u[agents], lane[agents]], axis=1)
-        feats = np.stack([x[order], y[order], u[order], lane[order], is_av[order]], axis=2)
+        table = np.stack([x, y, u, lane, is_av.astype(np.float64)], axis=1)
+        feats = table[order]  # [m, k, 5], one gather
     else:
         radius = ring_m / (2 * math.pi)
         v = cfg.speed_scale_mps
         own = np.stack(
             [x[agents] / radius, y[agents] / radius, u[agents] / v, lane[agents] / top], 1
         )
-        ahead = (s.pos_m[order] - s.pos_m[agents, None] + ring_m / 2) % ring_m - ring_m / 2
-        feats = np.stack(
-            [
-                ahead / cfg.sensing_radius_m,
-                (lane[order] - lane[agents, None]) / top,
-                u[order] / v,
-                lane[order] / top,
-                2.0 * is_av[order] - 1.0,
-            ],
-            axis=2,
-        )
+        table = np.stack([s.pos_m, lane / top, u / v, lane / top, np.where(is_av, 1.0, -1.0)], 1)
+        feats = table[order]
+        ahead = (feats[:, :, 0] - s.pos_m[agents, None] + ring_m / 2) % ring_m - ring_m / 2
+        feats[:, :, 0] = ahead / cfg.sensing_radius_m
+        feats[:, :, 1] -= lane[agents, None] / top
     feats[~present] = 0.0
     out[:, :OWN_FEATURES] = own
-    out[:, OWN_FEATURES : OWN_FEATURES + k * NEIGHBOUR_FEATURES] = feats.reshape(len(agents), -1)
+    out[:, OWN_FEATURES : OWN_FEATURES + k * NEIGHBOUR_FEATURES] = feats.reshape(m, -1)
     return out
 
 
