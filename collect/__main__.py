@@ -64,7 +64,15 @@ def run_command(args: argparse.Namespace) -> int:
         f"phases {', '.join(phases)}, {workers} worker(s), lake {lake}"
     )
     t0 = time.perf_counter()
-    summary = run_sweep(profile, lake, run, jobs, min(workers, max(len(jobs), 1)))
+    try:
+        summary = run_sweep(profile, lake, run, jobs, min(workers, max(len(jobs), 1)))
+    except KeyboardInterrupt:
+        print(
+            "\ninterrupted: committed episodes are kept, unfinished ones left no trace; "
+            "run the same command again to resume",
+            file=sys.stderr,
+        )
+        return 130
     build_catalog(lake, query_sql_files())
     wall = time.perf_counter() - t0
     size = _bytes(lake, run)
