@@ -62,8 +62,16 @@ final as (
         t,
         n_av,
         n_hv,
-        sqrt(greatest(0, 1 - lane_overlap / nullif(sqrt(n_av * n_hv), 0))) as h1,
-        sqrt(greatest(0, 1 - cell_overlap / nullif(sqrt(n_av * n_hv), 0))) as h2
+        -- greatest() would skip a null, so the undefined case is spelled out; the clamp only
+        -- absorbs rounding (overlap <= 1)
+        case
+            when n_av > 0 and n_hv > 0
+                then sqrt(greatest(0, 1 - lane_overlap / sqrt(n_av * n_hv)))
+        end as h1,
+        case
+            when n_av > 0 and n_hv > 0
+                then sqrt(greatest(0, 1 - cell_overlap / sqrt(n_av * n_hv)))
+        end as h2
     from step_counts
 )
 
