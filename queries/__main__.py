@@ -134,6 +134,7 @@ def summary_command(args: argparse.Namespace) -> int:
     except FileNotFoundError as e:
         return _usage_error(str(e))
     with con:
+        con.execute("set enable_progress_bar = false")  # the table or JSON is the whole output
         runs = [r[0] for r in con.sql("select run from runs order by run").fetchall()]
         run = args.run or (runs[0] if len(runs) == 1 else None)
         if run is None:
