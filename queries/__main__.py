@@ -124,6 +124,8 @@ def _summary_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
 
 
 def summary_command(args: argparse.Namespace) -> int:
+    import duckdb
+
     from lake.catalog import connect
     from lake.schema import lake_root
     from queries.benchmark import benchmark, headline
@@ -147,14 +149,20 @@ def summary_command(args: argparse.Namespace) -> int:
             )
         if args.idm_run is not None and args.idm_run not in runs:
             return _usage_error(f"--idm-run {args.idm_run!r}: not in the lake")
-        b = benchmark(
-            con,
-            run,
-            window=args.window,
-            v0=args.v0,
-            idm_run=args.idm_run,
-            surplus_level=args.surplus_level,
-        )
+        try:
+            b = benchmark(
+                con,
+                run,
+                window=args.window,
+                v0=args.v0,
+                idm_run=args.idm_run,
+                surplus_level=args.surplus_level,
+            )
+        except duckdb.CatalogException as e:
+            return _usage_error(
+                f"the catalog lacks a relation ({str(e).splitlines()[0]}); "
+                f"rebuild it: python -m lake catalog --lake {lake}"
+            )
         s = headline(b)
     if args.json:
         print(json.dumps(s, indent=2))

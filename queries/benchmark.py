@@ -301,6 +301,12 @@ class LambdaFit:
             "mae_av_mph": self.mae_av_mps / MPS_PER_MPH,
             "mae_weighted_mph": self.mae_weighted_mps / MPS_PER_MPH,
             "pairs": self.pairs,
+            # the loss curve every 0.05 in λ (`curve()` has the whole grid)
+            "loss_curve": [
+                [float(lam), float(loss)]
+                for lam, loss in zip(self.curve_lam, self.curve_loss, strict=True)
+                if abs(lam * 20 - round(lam * 20)) < 1e-9
+            ],
         }
 
     def curve(self) -> pl.DataFrame:

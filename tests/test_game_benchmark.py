@@ -41,6 +41,8 @@ def test_lambda_fit_recovers_a_planted_split_exactly_without_noise() -> None:
     assert fit.pairs == len(R1)
     assert fit.curve_lam[0] == 0.0 and fit.curve_lam[-1] == 1.0
     assert fit.loss <= fit.curve_loss.min() + 1e-12
+    curve = fit.to_dict()["loss_curve"]
+    assert len(curve) == 21 and curve[0][0] == 0.0 and curve[-1][0] == 1.0
 
 
 @pytest.mark.parametrize("planted", [0.15, 0.6484, 0.9])
