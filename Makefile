@@ -7,7 +7,7 @@ PROFILE ?= demo
 LAKE ?= data/lake
 WORKERS ?=
 
-.PHONY: setup collect test lint bench catalog check clean
+.PHONY: setup collect test lint bench catalog check clean chromium report replay
 
 setup: $(STAMP)
 
@@ -22,7 +22,7 @@ $(STAMP): pyproject.toml
 collect: $(STAMP)
 	$(PY) -m collect run --profile $(PROFILE) --lake $(LAKE) $(if $(WORKERS),--workers $(WORKERS))
 
-test: $(STAMP)
+test: $(STAMP) chromium
 	$(PY) -m pytest -q
 
 lint: $(STAMP)
@@ -40,3 +40,22 @@ check: $(STAMP)
 
 clean:
 	rm -rf $(VENV) data reports
+
+# Headless Chromium for the report's browser test: Debian's package, installed once.
+chromium:
+	command -v chromium >/dev/null || (apt-get update && apt-get install -y chromium)
+
+# `make report [LAKE=...] [RUN=...]`: reports/<run>/index.html (offline) and its figures as PNG.
+RUN ?=
+REPORTS ?= reports
+report: $(STAMP)
+	$(PY) -m viz report --lake $(LAKE) $(if $(RUN),--run $(RUN)) --out $(REPORTS) --png
+
+# `make replay [LAKE=...] [RUN=...] [PHASE=eval] [SCENARIO=...] [EPISODE=0]`: one episode as
+# reports/replays/<run>/<phase>-<scenario>-episode-<n>.rrd, to open with `.venv/bin/rerun FILE`.
+PHASE ?= eval
+SCENARIO ?=
+EPISODE ?= 0
+replay: $(STAMP)
+	$(PY) -m viz replay --lake $(LAKE) $(if $(RUN),--run $(RUN)) --phase $(PHASE) \
+		$(if $(SCENARIO),--scenario $(SCENARIO)) --episode $(EPISODE)

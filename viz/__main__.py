@@ -63,10 +63,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     with connect(lake) as con:
         run = args.run or _default_run(con, lake)
-        report = write_report(con, run, Path(args.out))
+        try:
+            report = write_report(con, run, Path(args.out), png=args.png)
+        except LookupError as e:
+            raise SystemExit(f"viz report: {e}") from None
     size_mb = sum(p.stat().st_size for p in report.files) / 1e6
     print(
-        f"report: run {run}: {report.drawn} figure(s) drawn, {len(report.missing)} missing -> "
+        f"report: run {run}: {len(report.drawn)} figure(s) drawn, {len(report.missing)} missing -> "
         f"{report.index} ({size_mb:.1f} MB) in {time.perf_counter() - start:.1f} s"
     )
     for name, why in report.missing:
@@ -82,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     report.add_argument("--lake", help="lake root (default $RINGLAKE_LAKE, else data/lake)")
     report.add_argument("--run", help="run name (default: the lake's only run)")
     report.add_argument("--out", default="reports", help="folder; writes <out>/<run>/index.html")
+    report.add_argument("--png", action="store_true", help="also each figure as a PNG")
     report.set_defaults(func=cmd_report)
 
     replay = sub.add_parser("replay", help="one episode as a Rerun .rrd recording")

@@ -1,0 +1,195 @@
+"""The offline HTML report of a run: every figure of the paper that comes from data.
+
+`write_report(con, run, out)` writes `<out>/<run>/index.html` (self-contained: it opens from
+disk with no network) and `<out>/<run>/figures/<key>.vl.json`, each figure's Vega-Lite spec
+with its data, plus `<key>.png` through vl-convert when asked. A figure whose relation or
+phase the lake lacks is listed as missing, with the reason, instead of failing the report.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+import duckdb
+
+from viz.report import figures_attainment as attainment
+from viz.report import figures_game as game
+from viz.report import figures_mechanism as mechanism
+from viz.report.context import Context, Figure
+from viz.report.page import render
+from viz.report.style import MPS_PER_MPH, fmt, pct
+from viz.sources import Missing
+
+# (key, title, builder, the paper's figure label), in the paper's order
+FIGURES: tuple[tuple[str, str, Callable[[Context], Figure | Missing], str], ...] = (
+    ("reward", "DRL training reward curves", attainment.reward_curves, "fig:reward"),
+    ("pareto", "Attainment of Pareto efficiency", attainment.pareto_attainment, "fig:Pareto"),
+    ("idm", "Speed–density: simulation against the IDM", game.idm_fit, "fig:u_k_IDM"),
+    ("lambda", "Optimal surplus split factor", game.lambda_loss, "fig:optimal_lambda"),
+    ("first_order", "First-order comparison with the game", game.first_order, "fig:first_order"),
+    (
+        "second_order_differences",
+        "Second-order comparison: HV − AV differences",
+        game.second_order_differences,
+        "fig:second_order_HV_AV",
+    ),
+    (
+        "second_order_improvements",
+        "Second-order comparison: improvements over the fully mixed regime",
+        game.second_order_improvements,
+        "fig:second_order_s_nos",
+    ),
+    ("fundamental", "Fundamental diagrams per AV share", game.fundamental_diagrams, "fig:q-k"),
+    (
+        "lane_changes",
+        "Lane-change frequency, DRL control against no control",
+        mechanism.lane_change_frequency,
+        "fig:LC_compare",
+    ),
+    (
+        "spatial_org_gain",
+        "Spatial organisation gain over time",
+        mechanism.spatial_organisation_gain,
+        "fig:metric_over_time",
+    ),
+    (
+        "surplus",
+        "Cooperation surplus against spatial organisation gain",
+        game.surplus_vs_gain,
+        "fig:surplus_metric",
+    ),
+)
+
+
+@dataclass
+class Report:
+    index: Path
+    files: list[Path] = field(default_factory=list)
+    drawn: list[str] = field(default_factory=list)
+    missing: list[tuple[str, str]] = field(default_factory=list)  # (figure key, why)
+
+
+def _write(path: Path, text: str | bytes) -> Path:
+    """Write a file whole, by rename: a reader never sees half of it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    partial.write_bytes(text.encode() if isinstance(text, str) else text)
+    os.replace(partial, path)
+    return path
+
+
+def _meta_html(ctx: Context) -> str:
+    row = ctx.con.execute(
+        "select code_version, created_at, profile ->> 'name' from runs where run = ?", [ctx.run]
+    ).fetchone()
+    version, created, profile = row if row else (None, None, None)
+    phases = ", ".join(f"{p} {n}" for p, n in sorted(ctx.phases.items())) or "none"
+    scenarios = [
+        s
+        for (s,) in ctx.con.execute(
+            "select distinct scenario from episodes where run = ? order by 1", [ctx.run]
+        ).fetchall()
+    ]
+    now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
+    return (
+        f"<p class='meta'>Run <b>{html.escape(ctx.run)}</b> (profile "
+        f"{html.escape(str(profile))}, code {html.escape(str(version))}, collected "
+        f"{html.escape(str(created))}); committed episodes per phase: {html.escape(phases)}; "
+        f"scenarios: {html.escape(', '.join(scenarios) or 'none')}. Report written {now}.</p>"
+    )
+
+
+def _headline_html(ctx: Context) -> str:
+    """The `queries summary` figures beside the paper's, as a table."""
+    h = ctx.headline
+    if isinstance(h, Missing):
+        return (
+            "<h2>Headline figures</h2><p class='missing'>No headline figures: "
+            f"<code>{html.escape(h.relation)}</code>: {html.escape(h.why)}.</p>"
+        )
+    lam = h.get("lambda") or {}
+    paper = h.get("paper", {})
+    mph = [lam.get(f"mae_{c}_mps") for c in ("hv", "av", "weighted")]
+    mae = " / ".join(fmt(None if v is None else v / MPS_PER_MPH) for v in mph)
+    rows = [
+        ("surplus split λ* (HVs' share)", fmt(lam.get("lam"), 4), fmt(paper.get("lambda"), 4)),
+        ("MAE HV / AV / weighted [mph]", mae, " / ".join(fmt(v) for v in paper.get("mae", []))),
+    ]
+    for share, gain in sorted((h.get("max_flow_gain_vph_lane") or {}).items()):
+        rows.append(
+            (
+                f"max-flow gain at {share} % AV [veh/h/lane] (model)",
+                f"{fmt(gain.get('sim_binned'), 3)} ({fmt(gain.get('model'), 3)})",
+                fmt(gain.get("paper"), 3),
+            )
+        )
+    tau = h.get("pareto_min_tau") or {}
+    paper_tau = paper.get("pareto_min_tau", {})
+    for key, label in (("HV", "HVs"), ("AV", "AVs"), ("both", "both classes")):
+        rows.append(
+            (
+                f"smallest τ with {label} Pareto-efficient in every judged scenario",
+                pct(tau.get(key)) + f" ({tau.get('n_judged', 0)} of {tau.get('n_scenarios', 0)})",
+                pct(paper_tau.get(key)),
+            )
+        )
+    reg = h.get("surplus_vs_gain") or {}
+    paper_reg = paper.get("surplus_vs_gain", {})
+    keys = ("slope", "intercept", "p_value", "r")
+    rows.append(
+        (
+            "surplus [%] on spatial organisation gain: slope / intercept / p / r",
+            " / ".join(fmt(reg.get(k)) for k in keys),
+            " / ".join(fmt(paper_reg.get(k)) for k in keys),
+        )
+    )
+    body = "".join(
+        f"<tr><td>{html.escape(a)}</td><td>{html.escape(b)}</td><td>{html.escape(c)}</td></tr>"
+        for a, b, c in rows
+    )
+    return (
+        "<h2>Headline figures</h2><p class='note'>As <code>python -m queries summary --json</code>"
+        f" gives them (window: {html.escape(str(h.get('window')))}).</p>"
+        f"<table><thead><tr><th>figure</th><th>this run</th><th>paper</th></tr></thead>"
+        f"<tbody>{body}</tbody></table>"
+    )
+
+
+def write_report(con: duckdb.DuckDBPyConnection, run: str, out: Path, png: bool = False) -> Report:
+    """Build every figure of `run` and write the report under `out/<run>/`."""
+    ctx = Context(con, run)
+    if not ctx.phases:
+        runs = [r for (r,) in con.execute("select run from runs order by 1").fetchall()]
+        raise LookupError(f"run {run!r} has no committed episodes; runs: {', '.join(runs)}")
+    folder = Path(out) / run
+    report = Report(folder / "index.html")
+    sections, specs = [], {}
+    for key, title, build, label in FIGURES:
+        ctx.datasets.clear()
+        item = build(ctx)
+        sections.append((key, title, item))
+        if isinstance(item, Missing):
+            report.missing.append((key, str(item)))
+            continue
+        spec = item.chart.to_dict()
+        spec["datasets"] = dict(ctx.datasets)
+        spec["description"] = f"{title} (paper {label})"
+        specs[key] = spec
+        report.drawn.append(key)
+        report.files.append(_write(folder / "figures" / f"{key}.vl.json", json.dumps(spec)))
+        if png:
+            import vl_convert
+
+            image = vl_convert.vegalite_to_png(spec, scale=1)
+            report.files.append(_write(folder / "figures" / f"{key}.png", image))
+    page = render(
+        f"ringlake report: run {run}", _meta_html(ctx), _headline_html(ctx), sections, specs
+    )
+    report.files.append(_write(report.index, page))
+    return report

@@ -1,0 +1,104 @@
+"""What every figure of a report reads: one run of the lake, through its catalog.
+
+The game benchmark (`queries.benchmark`) is computed once per report, on first use; a lake that
+cannot feed it (no eval or baseline phase yet, or no benchmark library) gives a `Missing`
+that every figure built on it passes on.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import altair as alt
+import duckdb
+import polars as pl
+
+from viz.report.style import rows
+from viz.sources import Missing, relations, require
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One drawn figure: an Altair chart with its caption (and, optionally, a table under it)."""
+
+    key: str
+    title: str
+    caption: str
+    chart: Any  # an Altair top-level chart
+    table_html: str = ""
+
+
+@dataclass
+class Context:
+    con: duckdb.DuckDBPyConnection
+    run: str
+    # The rows of the figure being built, by name: a chart refers to its data by name, so that
+    # Altair validates the chart without walking every data row (which is most of the time).
+    datasets: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+
+    def data(self, df: pl.DataFrame, digits: int = 4) -> alt.Data:
+        """`df` as named chart data; `write_report` puts the rows in the figure's spec."""
+        values = rows(df, digits)
+        digest = hashlib.sha1(json.dumps(values, default=str).encode()).hexdigest()[:16]
+        self.datasets[f"data-{digest}"] = values
+        return alt.Data(name=f"data-{digest}")
+
+    @functools.cached_property
+    def relations(self) -> set[str]:
+        return relations(self.con)
+
+    @functools.cached_property
+    def phases(self) -> dict[str, int]:
+        """Committed episodes per phase of the run."""
+        rows = self.con.execute(
+            "select phase, count(*) from episodes where run = ? group by phase", [self.run]
+        ).fetchall()
+        return dict(rows)
+
+    def need(
+        self, *, phases: tuple[str, ...] = (), relations: tuple[str, ...] = ()
+    ) -> Missing | None:
+        """A `Missing` for the first phase without episodes or relation not installed, else None."""
+        for phase in phases:
+            if not self.phases.get(phase):
+                present = ", ".join(sorted(self.phases)) or "none"
+                return Missing(
+                    f"phase {phase}",
+                    f"run {self.run!r} has no committed {phase} episodes (phases present: "
+                    f"{present})",
+                )
+        return require(self.con, *relations) if relations else None
+
+    def frame(self, sql: str, params: list | None = None) -> pl.DataFrame:
+        return pl.from_arrow(self.con.sql(sql, params=params or None).to_arrow_table())
+
+    @functools.cached_property
+    def benchmark(self) -> Any:
+        """The run's `queries.benchmark.Benchmark`, or a `Missing` saying why there is none."""
+        missing = self.need(
+            phases=("eval", "baseline"), relations=("edie_cells", "equilibrium", "pareto")
+        )
+        if missing:
+            return missing
+        try:
+            from queries.benchmark import benchmark
+        except ImportError as e:
+            return Missing("queries.benchmark", f"the game benchmark library is missing ({e})")
+        try:
+            return benchmark(self.con, self.run)
+        except (LookupError, ValueError, duckdb.Error, pl.exceptions.PolarsError) as e:
+            return Missing("queries.benchmark", f"benchmark({self.run!r}) failed: {e}")
+
+    @functools.cached_property
+    def headline(self) -> dict[str, Any] | Missing:
+        """The `python -m queries summary --json` object of the run."""
+        b = self.benchmark
+        if isinstance(b, Missing):
+            return b
+        from queries.benchmark import headline
+
+        return headline(b)

@@ -1,0 +1,489 @@
+"""Figures comparing the DRL results with the bargaining game (paper, section 4.2 and 5.4).
+
+Every table here comes from `queries.benchmark` (fed by the lake's SQL relations); the model's
+curves are evaluated with the run's own `Game`. Nothing is fitted or measured here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import altair as alt
+import numpy as np
+import polars as pl
+
+from viz.report.context import Context, Figure
+from viz.report.style import (
+    AV_COLOR,
+    BASELINE_COLOR,
+    DENSITY_TITLE,
+    DRL_COLOR,
+    FLOW_TITLE,
+    HV_COLOR,
+    MPS_PER_MPH,
+    PHASE_LABELS,
+    SPEED_TITLE,
+    fmt,
+    scenario_parts,
+)
+from viz.sources import Missing
+
+PAPER_LAMBDA = 0.6484
+
+
+# --------------------------------------------------------------------------------------------
+# Heatmaps on the (ρ_HV, ρ_AV) grid
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One heatmap pair: a simulated column beside the model's, in one unit."""
+
+    title: str
+    sim: str
+    sim_label: str
+    model: str
+    model_label: str
+    unit: str
+    speed: bool  # m/s columns, shown in mph
+
+    @property
+    def factor(self) -> float:
+        return 1.0 / MPS_PER_MPH if self.speed else 1.0
+
+
+def _panel_rows(table: pl.DataFrame, panel: Panel) -> pl.DataFrame:
+    """Long rows (source, ρ_HV, ρ_AV, value) of a panel, on the pairs the simulation has."""
+    keep = table.filter(pl.col(panel.sim).is_not_null() & pl.col(panel.sim).is_not_nan())
+    count = "n_cells_baseline" if panel.sim.startswith("sim_u_star") else "n_cells_drl"
+    frames = []
+    for column, label in ((panel.sim, panel.sim_label), (panel.model, panel.model_label)):
+        frames.append(
+            keep.select(
+                pl.lit(label).alias("source"),
+                "rho_hv",
+                "rho_av",
+                (pl.col(column) * panel.factor).alias("value"),
+                pl.col(count).cast(pl.Int64).alias("n_cells"),
+            )
+        )
+    return pl.concat(frames)
+
+
+def _heatmap(ctx: Context, table: pl.DataFrame, panel: Panel, diverging: bool) -> alt.FacetChart:
+    long = _panel_rows(table, panel)
+    scale = alt.Scale(scheme="redblue", domainMid=0) if diverging else alt.Scale(scheme="viridis")
+    chart = (
+        alt.Chart(ctx.data(long))
+        .transform_calculate(
+            x0="datum.rho_av - 0.5",
+            x1="datum.rho_av + 0.5",
+            y0="datum.rho_hv - 0.5",
+            y1="datum.rho_hv + 0.5",
+        )  # fmt: skip
+        .mark_rect()
+        .encode(
+            x=alt.X("x0:Q", title="AV density ρ_AV [veh/mile/lane]"),
+            x2="x1:Q",
+            y=alt.Y("y0:Q", title="HV density ρ_HV [veh/mile/lane]"),
+            y2="y1:Q",
+            color=alt.Color("value:Q", scale=scale, title=panel.unit),
+            tooltip=[
+                alt.Tooltip("source:N"),
+                alt.Tooltip("rho_hv:Q", title="ρ_HV [veh/mile/lane]"),
+                alt.Tooltip("rho_av:Q", title="ρ_AV [veh/mile/lane]"),
+                alt.Tooltip("value:Q", title=panel.unit, format=".3f"),
+                alt.Tooltip("n_cells:Q", title="Edie cells at the pair"),
+            ],
+        )
+        .properties(width=240, height=200)
+        .facet(
+            column=alt.Column(
+                "source:N", title=panel.title, sort=[panel.sim_label, panel.model_label]
+            )
+        )
+    )
+    return chart
+
+
+def _heatmaps(
+    ctx: Context,
+    key: str,
+    title: str,
+    caption: str,
+    table: pl.DataFrame,
+    panels: list[Panel],
+    diverging: bool,
+) -> Figure | Missing:
+    drawn = [p for p in panels if table[p.sim].is_not_null().any()]
+    if not drawn:
+        return Missing(key, "no density pair has simulated values")
+    chart = alt.vconcat(*(_heatmap(ctx, table, p, diverging) for p in drawn)).resolve_scale(
+        color="independent"
+    )
+    return Figure(key, title, caption, chart)
+
+
+def first_order(ctx: Context) -> Figure | Missing:
+    b = ctx.benchmark
+    if isinstance(b, Missing):
+        return b
+    drl, model = "simulation (DRL)", "model (λ*)"
+    panels = [
+        Panel("(a) 1-pipe speed", "sim_u_star_mps", "simulation (no control)",
+              "model_u_star_mps", "model u*", SPEED_TITLE, True),
+        Panel("(b) HV speed", "sim_u_hv_mps", drl, "model_u_hv_mps", model, SPEED_TITLE, True),
+        Panel("(c) AV speed", "sim_u_av_mps", drl, "model_u_av_mps", model, SPEED_TITLE, True),
+        Panel("(d) HV flow", "sim_q_hv_vph_lane", drl, "model_q_hv_vph_lane", model,
+              FLOW_TITLE, False),
+        Panel("(e) AV flow", "sim_q_av_vph_lane", drl, "model_q_av_vph_lane", model,
+              FLOW_TITLE, False),
+        Panel("(f) total flow", "sim_q_total_vph_lane", drl, "model_q_total_vph_lane", model,
+              FLOW_TITLE, False),
+    ]  # fmt: skip
+    lam = b.fit.lam if b.fit is not None else PAPER_LAMBDA
+    return _heatmaps(
+        ctx,
+        "first_order",
+        "First-order comparison with the game",
+        "On the grid of rounded class densities of the Edie cells: the simulation (left; the "
+        "mean over the cells at the pair) beside the benchmark game (right) at λ = "
+        f"{fmt(lam, 4)}, on the pairs the simulation visits. (a) compares the no-control "
+        "all-vehicle speed with the 1-pipe speed u*; (b)-(f) DRL control with the game's "
+        "Pareto-efficient equilibrium. Flows are density × speed.",
+        b.first_order,
+        panels,
+        diverging=False,
+    )
+
+
+def second_order_differences(ctx: Context) -> Figure | Missing:
+    b = ctx.benchmark
+    if isinstance(b, Missing):
+        return b
+    drl, model = "simulation (DRL)", "model (λ*)"
+    panels = [
+        Panel("(a) HV − AV speed", "sim_du_hv_av_mps", drl, "model_du_hv_av_mps", model,
+              "HV − AV speed [mph]", True),
+        Panel("(b) HV − AV flow", "sim_dq_hv_av_vph_lane", drl, "model_dq_hv_av_vph_lane",
+              model, "HV − AV flow [veh/h/lane]", False),
+    ]  # fmt: skip
+    return _heatmaps(
+        ctx,
+        "second_order_differences",
+        "Second-order comparison: HV − AV differences",
+        "Speed and flow of HVs minus those of AVs per density pair, DRL control (left) beside "
+        "the game (right).",
+        b.second_order,
+        panels,
+        diverging=True,
+    )
+
+
+def second_order_improvements(ctx: Context) -> Figure | Missing:
+    b = ctx.benchmark
+    if isinstance(b, Missing):
+        return b
+    drl, model = "simulation (DRL − no control)", "model (2-pipe − 1-pipe)"
+    panels = [
+        Panel("(a) HV speed improvement", "sim_speed_gain_hv_mps", drl,
+              "model_speed_gain_hv_mps", model, "speed gain [mph]", True),
+        Panel("(b) AV speed improvement", "sim_speed_gain_av_mps", drl,
+              "model_speed_gain_av_mps", model, "speed gain [mph]", True),
+        Panel("(c) HV flow improvement", "sim_flow_gain_hv_vph_lane", drl,
+              "model_flow_gain_hv_vph_lane", model, "flow gain [veh/h/lane]", False),
+        Panel("(d) AV flow improvement", "sim_flow_gain_av_vph_lane", drl,
+              "model_flow_gain_av_vph_lane", model, "flow gain [veh/h/lane]", False),
+        Panel("(e) total flow improvement", "sim_flow_gain_vph_lane", drl,
+              "model_flow_gain_vph_lane", model, "flow gain [veh/h/lane]", False),
+    ]  # fmt: skip
+    return _heatmaps(
+        ctx,
+        "second_order_improvements",
+        "Second-order comparison: improvements over the fully mixed regime",
+        "Speed and flow improvements per density pair: the simulation's DRL control minus no "
+        "control at the pair (left) beside the game's 2-pipe minus 1-pipe equilibrium (right). "
+        "Blue is a gain, red a loss.",
+        b.second_order,
+        panels,
+        diverging=True,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Curves
+
+
+def idm_fit(ctx: Context) -> Figure | Missing:
+    """Simulated speed-density points per class against the IDM nominal speed u_i(k)."""
+    b = ctx.benchmark
+    if isinstance(b, Missing):
+        return b
+    cells = b.cells.filter(pl.col("phase") == "baseline")
+    charts = []
+    for cls, nominal, color, speed, alone in (
+        ("HV", b.game.hv, HV_COLOR, "u_hv_mps", 0),
+        ("AV", b.game.av, AV_COLOR, "u_av_mps", 100),
+    ):
+        points = cells.filter(pl.col(speed).is_not_null() & pl.col(speed).is_not_nan()).select(
+            "scenario",
+            "rho_vpm",
+            (pl.col(speed) / MPS_PER_MPH).alias("speed_mph"),
+            pl.when(pl.col("av_percent") == alone)
+            .then(pl.lit(f"{cls}-only ring"))
+            .otherwise(pl.lit("mixed traffic"))
+            .alias("source"),
+        )
+        k = np.linspace(0.0, nominal.jam_density_vpm, 200)
+        curve = pl.DataFrame({"rho_vpm": k, "speed_mph": nominal.speed_mps(k) / MPS_PER_MPH})
+        dots = (
+            alt.Chart(ctx.data(points))
+            .mark_circle(size=14, opacity=0.35)
+            .encode(
+                x=alt.X("rho_vpm:Q", title="total density [veh/mile/lane]"),
+                y=alt.Y("speed_mph:Q", title=f"{cls} speed [mph]"),
+                color=alt.Color(
+                    "source:N",
+                    title="Edie cells (no control)",
+                    scale=alt.Scale(range=[color, "#7f7f7f"]),
+                ),
+                tooltip=[
+                    alt.Tooltip("scenario:N"),
+                    alt.Tooltip("rho_vpm:Q", title="density [veh/mile/lane]", format=".2f"),
+                    alt.Tooltip("speed_mph:Q", title=f"{cls} speed [mph]", format=".2f"),
+                ],
+            )
+        )
+        line = (
+            alt.Chart(ctx.data(curve))
+            .mark_line(color="black")
+            .encode(
+                x="rho_vpm:Q",
+                y="speed_mph:Q",
+                tooltip=[
+                    alt.Tooltip("rho_vpm:Q", title="k [veh/mile/lane]", format=".1f"),
+                    alt.Tooltip("speed_mph:Q", title=f"IDM u_{cls}(k) [mph]", format=".2f"),
+                ],
+            )
+        )
+        charts.append(
+            alt.layer(dots, line).properties(
+                width=340, height=240, title=f"{cls} (class {1 if cls == 'HV' else 2})"
+            )
+        )
+    chart = alt.hconcat(*charts).resolve_scale(color="independent")
+    errors = {row["cls"]: row for row in b.idm.to_dicts()}
+    check = "; ".join(
+        f"{cls}-only rings: MAE {fmt(r['mae_mps'] / MPS_PER_MPH)} mph over {r['cells']} cells"
+        for cls, r in errors.items()
+    )
+    return Figure(
+        "idm",
+        "Speed–density: simulation against the IDM",
+        "Per class, the IDM equilibrium speed u_i(k) with the simulation's parameters (black) "
+        "and the class's mean speed in each no-control Edie cell against the cell's total "
+        "density (points; single-class rings where the run has them). "
+        + (check + "." if check else "The run has no single-class ring to check u_i(k) on."),
+        chart,
+    )
+
+
+def lambda_loss(ctx: Context) -> Figure | Missing:
+    b = ctx.benchmark
+    if isinstance(b, Missing):
+        return b
+    if b.fit is None:
+        return Missing("λ fit", "no density pair with both classes in the eval cells")
+    fit = b.fit
+    curve = fit.curve()
+    rules = pl.DataFrame({"lam": [fit.lam, PAPER_LAMBDA], "which": ["λ* (this run)", "λ* (paper)"]})
+    line = (
+        alt.Chart(ctx.data(curve, 6))
+        .mark_line(color="black")
+        .encode(
+            x=alt.X("lam:Q", title="surplus split factor λ (HVs' share of the surplus)"),
+            y=alt.Y("loss:Q", title="loss L(λ) [(m/s)²]", scale=alt.Scale(zero=False)),
+            tooltip=[alt.Tooltip("lam:Q", format=".3f"), alt.Tooltip("loss:Q", format=",.3f")],
+        )
+    )
+    marks = (
+        alt.Chart(ctx.data(rules, 6))
+        .mark_rule(strokeWidth=2)
+        .encode(
+            x="lam:Q",
+            color=alt.Color(
+                "which:N",
+                title=None,
+                scale=alt.Scale(domain=rules["which"].to_list(), range=[DRL_COLOR, BASELINE_COLOR]),
+                legend=alt.Legend(orient="top-right"),
+            ),
+            strokeDash=alt.StrokeDash(
+                "which:N", scale=alt.Scale(domain=rules["which"].to_list(), range=[[1, 0], [6, 4]])
+            ),
+            tooltip=[alt.Tooltip("which:N"), alt.Tooltip("lam:Q", format=".4f")],
+        )
+    )
+    chart = alt.layer(line, marks).properties(width=520, height=280)
+    return Figure(
+        "lambda",
+        "Optimal surplus split factor",
+        f"The loss between DRL class speeds and the game's over λ ∈ [0, 1], on {fit.pairs} "
+        f"density pairs: λ* = {fmt(fit.lam, 4)} (paper 0.6484); MAE HV "
+        f"{fmt(fit.mae_hv_mps / MPS_PER_MPH)} mph, AV {fmt(fit.mae_av_mps / MPS_PER_MPH)} mph, "
+        f"weighted {fmt(fit.mae_weighted_mps / MPS_PER_MPH)} mph (paper 3.50, 2.70, 3.10).",
+        chart,
+    )
+
+
+def fundamental_diagrams(ctx: Context) -> Figure | Missing:
+    b = ctx.benchmark
+    if isinstance(b, Missing):
+        return b
+    fd = b.fundamental
+    points = fd.points.with_columns(
+        series=pl.col("phase").replace_strict(PHASE_LABELS, default=pl.col("phase"))
+    )
+    shares = sorted(points["av_percent"].unique().to_list())
+    if not shares:
+        return Missing("fundamental diagrams", "no eval or baseline Edie cells")
+    curve_names = {
+        "q_cr_vph_lane": "model: collective rationality",
+        "q_one_pipe_vph_lane": "model: 1-pipe (fully mixed)",
+    }
+    curves = fd.curves.unpivot(
+        index=["av_percent", "rho_vpm"], on=list(curve_names), variable_name="curve",
+        value_name="q_vph_lane",
+    ).with_columns(series=pl.col("curve").replace_strict(curve_names))  # fmt: skip
+    domain = [PHASE_LABELS["eval"], PHASE_LABELS["baseline"], *curve_names.values()]
+    color = alt.Color(
+        "series:N",
+        title=None,
+        scale=alt.Scale(domain=domain, range=[DRL_COLOR, BASELINE_COLOR, "black", "#999999"]),
+    )
+    top = max(80.0, 10 * math.ceil((points["rho_vpm"].max() or 0) / 10 + 0.5))
+    x = alt.X("rho_vpm:Q", title=DENSITY_TITLE, scale=alt.Scale(domain=[0, top]))
+    y = alt.Y("q_vph_lane:Q", title=FLOW_TITLE)
+    charts = []
+    for share in shares:
+        dots = (
+            alt.Chart(ctx.data(points.filter(pl.col("av_percent") == share), 3))
+            .mark_circle(size=12, opacity=0.4)
+            .encode(
+                x=x,
+                y=y,
+                color=color,
+                tooltip=[
+                    alt.Tooltip("scenario:N"),
+                    alt.Tooltip("series:N", title="phase"),
+                    alt.Tooltip("rho_vpm:Q", title=DENSITY_TITLE, format=".2f"),
+                    alt.Tooltip("q_vph_lane:Q", title=FLOW_TITLE, format=".0f"),
+                ],
+            )
+        )
+        lines = (
+            alt.Chart(
+                ctx.data(
+                    curves.filter((pl.col("av_percent") == share) & (pl.col("rho_vpm") <= top))
+                )
+            )
+            .mark_line(strokeWidth=2)
+            .encode(
+                x=x,
+                y=y,
+                color=color,
+                detail="curve:N",
+                tooltip=[
+                    alt.Tooltip("series:N"),
+                    alt.Tooltip("rho_vpm:Q", title=DENSITY_TITLE, format=".1f"),
+                    alt.Tooltip("q_vph_lane:Q", title=FLOW_TITLE, format=".0f"),
+                ],
+            )
+        )
+        charts.append(
+            alt.layer(dots, lines).properties(width=300, height=240, title=f"{share} % AV")
+        )
+    chart = alt.hconcat(*charts)
+    gains = fd.gains.filter(pl.col("av_percent").is_in(shares))
+    paper = {25: 90, 50: 130, 75: 98}
+    rows = "".join(
+        f"<tr><td>{r['av_percent']} %</td><td>{fmt(r['sim_max_drl_vph_lane'], 4)}</td>"
+        f"<td>{fmt(r['sim_max_baseline_vph_lane'], 4)}</td><td>{fmt(r['sim_gain_vph_lane'], 3)}"
+        f"</td><td>{fmt(r['model_gain_vph_lane'], 3)}</td>"
+        f"<td>{paper.get(r['av_percent'], '—')}</td></tr>"
+        for r in gains.to_dicts()
+    )
+    table = (
+        "<table><thead><tr><th>AV share</th><th>max flow, DRL</th><th>max flow, no control</th>"
+        "<th>gain (simulation)</th><th>gain (model)</th><th>gain (paper)</th></tr></thead>"
+        f"<tbody>{rows}</tbody></table><p class='note'>Maximum flows [veh/h/lane] are the "
+        "largest mean flow over 1 veh/mile/lane density bins holding enough cells.</p>"
+    )
+    return Figure(
+        "fundamental",
+        "Fundamental diagrams per AV share",
+        "Flow against total density of the Edie cells (points: DRL control red, no control "
+        "blue) with the game's collective-rationality (black) and fully mixed 1-pipe (grey) "
+        "curves along the share's density ray; the table sets the maximum-flow improvements "
+        "beside the paper's.",
+        chart,
+        table,
+    )
+
+
+def surplus_vs_gain(ctx: Context) -> Figure | Missing:
+    b = ctx.benchmark
+    if isinstance(b, Missing):
+        return b
+    if b.regression is None or b.surplus.is_empty():
+        return Missing("surplus regression", "too few eval cells with a spatial organisation gain")
+    reg = b.regression
+    pts = b.surplus.filter(pl.col("gain").is_not_null() & pl.col("surplus_pct").is_not_null())
+    pts = pts.with_columns(
+        av_share=pl.Series([scenario_parts(name)[1] for name in pts["scenario"]], dtype=pl.Int64)
+    )
+    lo, hi = float(pts["gain"].min()), float(pts["gain"].max())
+    line_df = pl.DataFrame(
+        {
+            "gain": [lo, hi],
+            "surplus_pct": [reg.slope * lo + reg.intercept, reg.slope * hi + reg.intercept],
+        }
+    )
+    dots = (
+        alt.Chart(ctx.data(pts))
+        .mark_circle(opacity=0.5)
+        .encode(
+            x=alt.X("gain:Q", title="improvement of spatial organisation ΔM"),
+            y=alt.Y("surplus_pct:Q", title="predicted cooperation surplus [%]"),
+            size=alt.Size(
+                "rho_vpm:Q", title="total density [veh/mile/lane]", scale=alt.Scale(range=[8, 120])
+            ),
+            color=alt.Color("av_share:O", title="AV share [%]", scale=alt.Scale(scheme="viridis")),
+            tooltip=[
+                alt.Tooltip("scenario:N"),
+                alt.Tooltip("episode:Q"),
+                alt.Tooltip("section:Q"),
+                alt.Tooltip("t0_s:Q", title="interval start [s]"),
+                alt.Tooltip("rho_hv:Q", title="ρ_HV [veh/mile/lane]"),
+                alt.Tooltip("rho_av:Q", title="ρ_AV [veh/mile/lane]"),
+                alt.Tooltip("gain:Q", title="ΔM", format=".4f"),
+                alt.Tooltip("surplus_pct:Q", title="surplus [%]", format=".3f"),
+            ],
+        )
+    )
+    line = (
+        alt.Chart(ctx.data(line_df, 6))
+        .mark_line(color="black", strokeWidth=2)
+        .encode(x="gain:Q", y="surplus_pct:Q")
+    )
+    chart = alt.layer(dots, line).properties(width=560, height=340)
+    return Figure(
+        "surplus",
+        "Cooperation surplus against spatial organisation gain",
+        f"One point per eval Edie cell (size: total density): the game's cooperation surplus at "
+        f"the cell's class densities against the mean spatial organisation gain over its steps, "
+        f"with the least-squares line: slope {fmt(reg.slope)}, intercept {fmt(reg.intercept)}, "
+        f"p = {fmt(reg.p_value, 2)}, Pearson r = {fmt(reg.r, 2)}, n = {reg.n} (paper: 2.34, 3.18, "
+        "p ≈ 0, r = 0.53).",
+        chart,
+    )

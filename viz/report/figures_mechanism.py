@@ -1,0 +1,192 @@
+"""Figures of the mechanism: lane-change behaviour and spatial organisation (paper, section 5)."""
+
+from __future__ import annotations
+
+import altair as alt
+import polars as pl
+
+from viz.report.context import Context, Figure
+from viz.report.style import PHASE_LABELS, PHASE_SCALE, fmt, scenario_parts
+from viz.sources import Missing
+
+LOADING_S = 100.0  # the paper leaves out the vehicle loading period
+ALL_SCENARIOS = "all scenarios"
+CLASS_LABELS = {"ALL": "system", "HV": "HV", "AV": "AV"}
+
+
+def lane_change_frequency(ctx: Context) -> Figure | Missing:
+    """Distributions of lane changes per vehicle, DRL against baseline (paper, Fig. "LC")."""
+    missing = ctx.need(phases=("eval", "baseline"), relations=("lane_change_freq",))
+    if missing:
+        return missing
+    freq = ctx.frame(
+        "select scenario, phase, cls, lane_changes, count(*) as vehicles "
+        "from lane_change_freq(from_s := ?) where run = ? and phase in ('eval', 'baseline') "
+        "group by all order by all",
+        [LOADING_S, ctx.run],
+    )
+    # the system panel: both classes together, as the paper's left panel
+    system = freq.group_by("scenario", "phase", "lane_changes").agg(pl.col("vehicles").sum())
+    freq = pl.concat(
+        [freq, system.with_columns(cls=pl.lit("ALL")).select(freq.columns)], how="vertical"
+    ).with_columns(
+        series=pl.col("phase").replace_strict(PHASE_LABELS),
+        panel=pl.col("cls").replace_strict(CLASS_LABELS),
+        panel_order=pl.col("cls").replace_strict({c: i for i, c in enumerate(CLASS_LABELS)}),
+    )
+    scenarios = sorted(freq["scenario"].unique().to_list())
+    pick = alt.param(
+        name="lc_scenario",
+        value=ALL_SCENARIOS,
+        bind=alt.binding_select(options=[ALL_SCENARIOS, *scenarios], name="scenario "),
+    )
+    chart = (
+        alt.Chart(ctx.data(freq))
+        .transform_filter(f"lc_scenario == '{ALL_SCENARIOS}' || datum.scenario == lc_scenario")
+        .transform_aggregate(
+            vehicles="sum(vehicles)", groupby=["panel", "panel_order", "series", "lane_changes"]
+        )
+        .transform_joinaggregate(total="sum(vehicles)", groupby=["panel", "series"])
+        .transform_calculate(share="datum.vehicles / datum.total")
+        .mark_bar(opacity=0.6, binSpacing=0)
+        .encode(
+            x=alt.X("lane_changes:O", title="lane changes per vehicle per episode"),
+            y=alt.Y("share:Q", title="share of vehicles", stack=None, axis=alt.Axis(format="%")),
+            color=alt.Color("series:N", scale=PHASE_SCALE, title=None),
+            xOffset=alt.XOffset("series:N", sort=[PHASE_LABELS["eval"], PHASE_LABELS["baseline"]]),
+            tooltip=[
+                alt.Tooltip("panel:N", title="class"),
+                alt.Tooltip("series:N", title="phase"),
+                alt.Tooltip("lane_changes:O", title="lane changes"),
+                alt.Tooltip("vehicles:Q", title="vehicle-episodes"),
+                alt.Tooltip("share:Q", format=".1%"),
+            ],
+        )
+        .properties(width=260, height=200)
+        .facet(
+            column=alt.Column("panel:N", title=None, sort=alt.SortField("panel_order")),
+        )
+        .add_params(pick)
+    )
+    table = _significance_table(ctx)
+    return Figure(
+        "lane_changes",
+        "Lane-change frequency, DRL control against no control",
+        f"Distribution of lane changes per vehicle per episode after the {LOADING_S:g} s loading "
+        "period, for the system, HVs and AVs; pick a scenario or pool them. The table gives the "
+        "two-sided Mann–Whitney U test of DRL against no control per class.",
+        chart,
+        table,
+    )
+
+
+def _significance_table(ctx: Context) -> str:
+    try:
+        from queries.significance import lane_change_significance
+    except ImportError as e:
+        return (
+            f"<p class='missing'>No significance test: queries.significance is missing ({e}).</p>"
+        )
+    records = [
+        r for r in lane_change_significance(ctx.con, from_s=LOADING_S) if r["run"] == ctx.run
+    ]
+    if not records:
+        return "<p class='missing'>No significance test: no class has both phases.</p>"
+    order = {"ALL": 0, "HV": 1, "AV": 2}
+    records.sort(key=lambda r: (r["scenario"] != "ALL", r["scenario"], order.get(r["cls"], 3)))
+    rows = "".join(
+        f"<tr><td>{'all (pooled)' if r['scenario'] == 'ALL' else r['scenario']}</td>"
+        f"<td>{CLASS_LABELS.get(r['cls'], r['cls'])}</td><td>{r['n_eval']}</td>"
+        f"<td>{r['n_baseline']}</td><td>{fmt(r['mean_eval'])}</td><td>{fmt(r['mean_baseline'])}"
+        f"</td><td>{fmt(r['p_value'], 3)}</td><td>{'yes' if r['significant'] else 'no'}</td></tr>"
+        for r in records
+    )
+    return (
+        "<table><thead><tr><th>scenario</th><th>class</th><th>vehicles, DRL</th>"
+        "<th>vehicles, no control</th><th>mean, DRL</th><th>mean, no control</th><th>p</th>"
+        f"<th>p &lt; 0.05</th></tr></thead><tbody>{rows}</tbody></table>"
+    )
+
+
+def spatial_organisation_gain(ctx: Context) -> Figure | Missing:
+    """The gain of M_t under DRL over its baseline twin, over time (paper, Fig. "metric")."""
+    missing = ctx.need(
+        phases=("eval", "baseline"),
+        relations=("spatial_org_gain", "spatial_org_gain_summary"),
+    )
+    if missing:
+        return missing
+    per_scenario = ctx.frame(
+        "select scenario, t, avg(gain) as gain, count(*) as episodes from spatial_org_gain() "
+        "where run = ? and t >= ? group by all order by all",
+        [ctx.run, LOADING_S],
+    )
+    summary = ctx.frame(
+        "select t, n_scenarios, gain_mean, gain_std from spatial_org_gain_summary(from_s := ?) "
+        "where run = ? order by t",
+        [LOADING_S, ctx.run],
+    )
+    if per_scenario.is_empty():
+        return Missing("spatial_org_gain", "no eval episode has a baseline twin (same seed)")
+    summary = summary.with_columns(
+        lo=pl.col("gain_mean") - pl.col("gain_std").fill_null(0),
+        hi=pl.col("gain_mean") + pl.col("gain_std").fill_null(0),
+    )
+    parts = [scenario_parts(name) for name in per_scenario["scenario"]]
+    per_scenario = per_scenario.with_columns(
+        density=pl.Series([f"{d} veh/mile/lane" for d, _ in parts]),
+        av_share=pl.Series([f"{a} % AV" for _, a in parts]),
+    )
+    scenarios = sorted(per_scenario["scenario"].unique().to_list())
+    pick = alt.param(
+        name="org_scenario",
+        value=ALL_SCENARIOS,
+        bind=alt.binding_select(options=[ALL_SCENARIOS, *scenarios], name="scenario "),
+    )
+    x = alt.X("t:Q", title="simulation time [s]")
+    lines = (
+        alt.Chart(ctx.data(per_scenario))
+        .transform_filter(f"org_scenario == '{ALL_SCENARIOS}' || datum.scenario == org_scenario")
+        .mark_line(strokeWidth=1.5)
+        .encode(
+            x=x,
+            y=alt.Y("gain:Q", title="ΔM_t (DRL − no control)"),
+            color=alt.Color("density:O", scale=alt.Scale(scheme="viridis"), title="density"),
+            strokeDash=alt.StrokeDash("av_share:O", title="AV share"),
+            detail="scenario:N",
+            tooltip=[
+                alt.Tooltip("scenario:N"),
+                alt.Tooltip("t:Q", title="t [s]"),
+                alt.Tooltip("gain:Q", title="ΔM_t", format=".4f"),
+                alt.Tooltip("episodes:Q", title="eval episodes"),
+            ],
+        )
+        .add_params(pick)
+        .properties(width=460, height=260, title="(a) per scenario (mean over its episodes)")
+    )
+    band = alt.Chart(ctx.data(summary)).encode(x=x)
+    aggregate = alt.layer(
+        band.mark_area(opacity=0.25, color="#555555").encode(
+            y=alt.Y("lo:Q", title="ΔM_t (DRL − no control)"), y2="hi:Q"
+        ),
+        band.mark_line(color="black").encode(
+            y="gain_mean:Q",
+            tooltip=[
+                alt.Tooltip("t:Q", title="t [s]"),
+                alt.Tooltip("gain_mean:Q", title="mean ΔM_t", format=".4f"),
+                alt.Tooltip("gain_std:Q", title="std across scenarios", format=".4f"),
+                alt.Tooltip("n_scenarios:Q", title="scenarios"),
+            ],
+        ),
+    ).properties(width=460, height=260, title="(b) mean ± std across scenarios")
+    overall = per_scenario.group_by("scenario").agg(pl.col("gain").mean())
+    positive = int((overall["gain"] > 0).sum())
+    return Figure(
+        "spatial_org_gain",
+        "Spatial organisation gain over time",
+        "The spatial organisation metric M_t = 0.5 B_t + H_t under DRL control minus that of "
+        f"its no-control twin (same seed) at each step after the {LOADING_S:g} s loading period: "
+        f"(a) per scenario (pick one, or all), (b) mean ± standard deviation "
+        f"across scenarios. {positive} of {len(overall)} scenarios gain on average.",
+        alt.hconcat(lines, aggregate),
+    )
