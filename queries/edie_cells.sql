@@ -86,50 +86,71 @@ grid_sections as (
         e.scenario,
         e.episode,
         e.sim_s,
-        c.lanes,
         cast(unnest(range(cast(round(c.ring_m / dx_m) as bigint))) as integer) as section
     from episodes as e
     inner join config as c using (run)
 ),
 
 grid as (
+    -- every whole cell of every episode for every class, empty
     select
         g.run,
         g.phase,
         g.scenario,
         g.episode,
-        g.lanes,
         g.section,
-        cast(unnest(range(cast(floor(g.sim_s / dt_s) as bigint))) * dt_s as double) as t0_s
+        cast(unnest(range(cast(floor(g.sim_s / dt_s) as bigint))) * dt_s as double) as t0_s,
+        k.cls,
+        0.0 as ttd_m,
+        0.0 as tts_s,
+        true as whole
     from grid_sections as g
+    cross join (values ('AV'), ('HV'), ('ALL')) as k (cls)
 ),
 
-grid_classes as (
+cells as (
+    -- the sums put onto the grid: a union rather than a left join, so that a filter on the
+    -- keys reaches the scan of steps; sums of a cut last interval have no grid row
     select
-        g.*,
-        k.cls
-    from grid as g
-    cross join (values ('AV'), ('HV'), ('ALL')) as k (cls)
+        run,
+        phase,
+        scenario,
+        episode,
+        section,
+        t0_s,
+        cls,
+        sum(ttd_m) as ttd_m,
+        sum(tts_s) as tts_s
+    from (
+        select * from grid
+        union all by name
+        select
+            *,
+            false as whole
+        from sums
+    )
+    group by all
+    having bool_or(whole)
 ),
 
 final as (
     select
-        g.run,
-        g.phase,
-        g.scenario,
-        g.episode,
-        g.section,
-        g.t0_s,
-        g.cls,
-        coalesce(s.ttd_m, 0) as ttd_m,
-        coalesce(s.tts_s, 0) as tts_s,
-        coalesce(s.ttd_m, 0) / (dx_m * dt_s) * 3600 / g.lanes as flow_vph_lane,
-        coalesce(s.tts_s, 0) / (dx_m * dt_s) * 1000 / g.lanes as density_vpkm_lane,
-        coalesce(s.tts_s, 0) / (dx_m * dt_s) * 1609.344 / g.lanes as density_vpm_lane,
+        s.run,
+        s.phase,
+        s.scenario,
+        s.episode,
+        s.section,
+        s.t0_s,
+        s.cls,
+        s.ttd_m,
+        s.tts_s,
+        s.ttd_m / (dx_m * dt_s) * 3600 / c.lanes as flow_vph_lane,
+        s.tts_s / (dx_m * dt_s) * 1000 / c.lanes as density_vpkm_lane,
+        s.tts_s / (dx_m * dt_s) * 1609.344 / c.lanes as density_vpm_lane,
         s.ttd_m / nullif(s.tts_s, 0) as speed_mps,
         s.ttd_m / nullif(s.tts_s, 0) / 0.44704 as speed_mph
-    from grid_classes as g
-    left join sums as s using (run, phase, scenario, episode, section, t0_s, cls)
+    from cells as s
+    inner join config as c using (run)
 )
 
 select * from final

@@ -18,7 +18,8 @@ create or replace macro pareto(
     hold_s := 20,
     window_s := 600
 ) as table
-with settled as (
+with settled_eval as (
+    -- each phase its own reference to equilibrium, so that each computes its phase only
     select *
     from equilibrium(
         speed_tol := speed_tol,
@@ -26,6 +27,18 @@ with settled as (
         hold_s := hold_s,
         window_s := window_s
     )
+    where phase = 'eval'
+),
+
+settled_baseline as (
+    select *
+    from equilibrium(
+        speed_tol := speed_tol,
+        spacing_tol := spacing_tol,
+        hold_s := hold_s,
+        window_s := window_s
+    )
+    where phase = 'baseline'
 ),
 
 twins as (
@@ -57,14 +70,10 @@ paired as (
         case when twin_window = 'own' then b.window_end_s else q.window_end_s end
             as twin_end_s
     from twins as w
-    inner join settled as q
-        on q.run = w.run and q.phase = 'eval' and q.scenario = w.scenario and q.episode = w.episode
-    inner join settled as b
-        on
-            b.run = w.run
-            and b.phase = 'baseline'
-            and b.scenario = w.scenario
-            and b.episode = w.twin_episode
+    inner join settled_eval as q
+        on q.run = w.run and q.scenario = w.scenario and q.episode = w.episode
+    inner join settled_baseline as b
+        on b.run = w.run and b.scenario = w.scenario and b.episode = w.twin_episode
 ),
 
 windows as (
@@ -99,7 +108,7 @@ class_speeds as (
         avg(s.speed_mps) filter (where s.phase = 'baseline' and s.cls = 'HV') as hv_baseline_mps
     from steps as s
     inner join windows as w using (run, phase, scenario, episode)
-    where s.t >= w.start_s and s.t < w.end_s
+    where s.phase in ('eval', 'baseline') and s.t >= w.start_s and s.t < w.end_s
     group by all
 ),
 

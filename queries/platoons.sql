@@ -13,23 +13,11 @@
 -- itself (literal reading), and adding d0_m := 2.5 makes d0 the AVs' own minGap.
 --
 -- Counting without walking chains: each lane's leader relation is one cycle, so the links form
--- paths and at most one closed ring per lane. A path of k AVs has k - 1 links and one head
--- (the front AV, which has a linked follower but no link of its own), so
--- AVs in platoons = links + heads and platoons = heads + closed rings.
+-- paths and at most one closed ring per lane. Each path has one head (the front AV: followed
+-- by a linked AV, not linked itself), so platoons = heads + closed rings, and a lane whose
+-- links leave no head is a closed ring.
 create or replace macro platoons(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
-with av_counts as (
-    select
-        run,
-        phase,
-        scenario,
-        episode,
-        t,
-        count(*) filter (where cls = 'AV') as n_av
-    from steps
-    group by all
-),
-
-links as (
+with links as (
     select
         s.run,
         s.phase,
@@ -55,25 +43,33 @@ links as (
         <= s.speed_mps * h_s + d0_m
 ),
 
-chained as (
-    -- a link is chained when its leader is itself linked to the AV ahead of it
+ends as (
+    -- each link marks its follower (role 1) and its leader (role 2)
     select
-        f.run,
-        f.phase,
-        f.scenario,
-        f.episode,
-        f.t,
-        f.lane,
-        a.veh is not null as is_chained
-    from links as f
-    left join links as a
-        on
-            a.run = f.run
-            and a.phase = f.phase
-            and a.scenario = f.scenario
-            and a.episode = f.episode
-            and a.t = f.t
-            and a.veh = f.leader
+        run,
+        phase,
+        scenario,
+        episode,
+        t,
+        lane,
+        unnest([veh, leader]) as veh,
+        unnest([1, 2]) as role
+    from links
+),
+
+members as (
+    -- every AV in a platoon, with the roles it has (3: both, inside a chain; 2: the head)
+    select
+        run,
+        phase,
+        scenario,
+        episode,
+        t,
+        lane,
+        veh,
+        bit_or(role) as roles
+    from ends
+    group by all
 ),
 
 lanes as (
@@ -84,38 +80,52 @@ lanes as (
         episode,
         t,
         lane,
-        count(*) as n_links,
-        count(*) filter (where not is_chained) as n_heads
-    from chained
+        count(*) as n_members,
+        count(*) filter (where roles = 2) as n_heads
+    from members
     group by all
 ),
 
-steps_linked as (
+parts as (
+    -- AV counts and platoon counts side by side: a union rather than a left join, so that a
+    -- filter on the keys reaches both scans of steps
     select
         run,
         phase,
         scenario,
         episode,
         t,
-        sum(n_links) as n_links,
-        sum(n_heads) as n_heads,
-        count(*) filter (where n_heads = 0) as n_rings
-    from lanes
+        count(*) filter (where cls = 'AV') as n_av,
+        0 as n_members,
+        0 as n_platoons
+    from steps
     group by all
+    union all
+    select
+        run,
+        phase,
+        scenario,
+        episode,
+        t,
+        0 as n_av,
+        n_members,
+        -- a lane whose links leave no head is one closed ring
+        case when n_heads = 0 then 1 else n_heads end as n_platoons
+    from lanes
 ),
 
 counts as (
     select
-        a.run,
-        a.phase,
-        a.scenario,
-        a.episode,
-        a.t,
-        a.n_av,
-        cast(coalesce(p.n_links + p.n_heads, 0) as bigint) as n_av_in_platoons,
-        cast(coalesce(p.n_heads + p.n_rings, 0) as bigint) as n_platoons
-    from av_counts as a
-    left join steps_linked as p using (run, phase, scenario, episode, t)
+        run,
+        phase,
+        scenario,
+        episode,
+        t,
+        cast(sum(n_av) as bigint) as n_av,
+        cast(sum(n_members) as bigint) as n_av_in_platoons,
+        cast(sum(n_platoons) as bigint) as n_platoons
+    from parts
+    group by all
 ),
 
 final as (

@@ -9,7 +9,8 @@ create or replace macro spatial_org_gain(
     net_of_min_gap := true,
     cells := 10
 ) as table
-with metric as (
+with metric_eval as (
+    -- each phase its own reference to spatial_org, so that each computes its phase only
     select
         m.*,
         e.seed
@@ -17,7 +18,18 @@ with metric as (
         a1 := a1, a2 := a2, h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap, cells := cells
     ) as m
     inner join episodes as e using (run, phase, scenario, episode)
-    where m.phase in ('eval', 'baseline')
+    where m.phase = 'eval'
+),
+
+metric_baseline as (
+    select
+        m.*,
+        e.seed
+    from spatial_org(
+        a1 := a1, a2 := a2, h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap, cells := cells
+    ) as m
+    inner join episodes as e using (run, phase, scenario, episode)
+    where m.phase = 'baseline'
 ),
 
 final as (
@@ -33,15 +45,9 @@ final as (
         ev.m - bl.m as gain,
         ev.b - bl.b as b_gain,
         ev.h2 - bl.h2 as h2_gain
-    from metric as ev
-    inner join metric as bl
-        on
-            bl.run = ev.run
-            and bl.scenario = ev.scenario
-            and bl.seed = ev.seed
-            and bl.t = ev.t
-            and bl.phase = 'baseline'
-    where ev.phase = 'eval'
+    from metric_eval as ev
+    inner join metric_baseline as bl
+        on bl.run = ev.run and bl.scenario = ev.scenario and bl.seed = ev.seed and bl.t = ev.t
 )
 
 select * from final
