@@ -52,7 +52,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
     for missing in summary.pending:
         print(f"  pending: {missing}")
     if args.serve:
-        serve(summary.path, args.web_port)
+        print(f"serving the web viewer at http://127.0.0.1:{args.web_port} (Ctrl-C stops)")
+        try:
+            serve(summary.path, args.web_port)
+        except RuntimeError as e:
+            raise SystemExit(f"viz replay --serve: {e}") from None
     return 0
 
 

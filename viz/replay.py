@@ -399,12 +399,16 @@ def write_replay(con: duckdb.DuckDBPyConnection, key: EpisodeKey, out: Path) -> 
 
 
 def serve(path: Path, web_port: int = 9090) -> None:
-    """Host Rerun's web viewer on this machine with the recording loaded (until Ctrl-C)."""
-    rerun_cli = Path(sys.executable).with_name("rerun")
-    command = [str(rerun_cli) if rerun_cli.exists() else "rerun"]
-    command += ["--serve-web", "--web-viewer-port", str(web_port), str(path)]
-    print(f"serving {path} at http://localhost:{web_port} (Ctrl-C stops)", flush=True)
+    """Host Rerun's web viewer on this machine (localhost only) with the recording loaded.
+
+    Blocks until Ctrl-C. Rerun prints the address to open, with its gRPC proxy in the query.
+    """
+    rerun_cli = Path(sys.executable).with_name("rerun")  # the rerun-sdk's own viewer
+    command = [str(rerun_cli) if rerun_cli.exists() else "rerun", "--serve-web"]
+    command += ["--bind", "127.0.0.1", "--web-viewer-port", str(web_port), str(path)]
     try:
-        subprocess.run(command, check=True)
+        result = subprocess.run(command)
     except KeyboardInterrupt:
-        pass
+        return
+    if result.returncode != 0:
+        raise RuntimeError(f"the Rerun viewer exited with status {result.returncode} (see above)")
