@@ -1,5 +1,7 @@
 -- config: per run, the ring and vehicle facts the metrics need, read from the run's profile
--- snapshot (runs/run=<run>/run.json), so that no metric hard-codes the ring it measures.
+-- snapshot (runs/run=<run>/run.json), so that no metric hard-codes the ring it measures. (The
+-- step length is also on every episodes record; reading it here spares the per-row queries a
+-- join on four keys.)
 create or replace view config as
 with profiles as (
     select
@@ -13,6 +15,7 @@ final as (
         run,
         cast(profile -> 'ring' ->> 'length_m' as double) as ring_m,
         cast(profile -> 'ring' ->> 'lanes' as integer) as lanes,
+        cast(profile -> 'sim' ->> 'step_s' as double) as step_s,
         cast(profile -> 'vehicles' ->> 'length_m' as double) as veh_length_m,
         cast(profile -> 'vehicles' ->> 'min_gap_m' as double) as min_gap_m
     from profiles

@@ -15,15 +15,14 @@ with moves as (
         s.scenario,
         s.episode,
         s.cls,
-        cast(s.speed_mps as double) * e.step_s as d_m,
-        cast(s.pos_m as double) - cast(s.speed_mps as double) * e.step_s as x0_m,
+        cast(s.speed_mps as double) * c.step_s as d_m,
+        cast(s.pos_m as double) - cast(s.speed_mps as double) * c.step_s as x0_m,
         cast(s.pos_m as double) as x1_m,
-        e.step_s,
+        c.step_s,
         round(c.ring_m / dx_m) as n_sections,
         -- the step's midpoint decides its interval, robust to float rounding of t
-        floor((s.t - e.step_s / 2) / dt_s) * dt_s as t0_s
+        floor((s.t - c.step_s / 2) / dt_s) * dt_s as t0_s
     from steps as s
-    inner join episodes as e using (run, phase, scenario, episode)
     inner join config as c using (run)
 ),
 

@@ -10,12 +10,11 @@ with moves as (
         s.episode,
         s.t,
         s.veh,
-        s.speed_mps * e.step_s as expected_m,
+        s.speed_mps * c.step_s as expected_m,
         s.t - lag(s.t) over w as dt_s,
-        e.step_s,
+        c.step_s,
         (s.pos_m - lag(s.pos_m) over w + c.ring_m) % c.ring_m as moved_m
     from steps as s
-    inner join episodes as e using (run, phase, scenario, episode)
     inner join config as c using (run)
     window w as (partition by s.run, s.phase, s.scenario, s.episode, s.veh order by s.t)
 ),

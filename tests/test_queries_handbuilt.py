@@ -32,6 +32,7 @@ def _profile(ring_m: float) -> dict[str, Any]:
         "name": RUN,
         "ring": {"length_m": ring_m, "lanes": 3, "sections": 4, "speed_limit_mps": 40.0},
         "vehicles": {"length_m": LENGTH_M, "min_gap_m": MIN_GAP_M},
+        "sim": {"step_s": 1.0},
     }
 
 
@@ -596,6 +597,7 @@ def test_data_tests_pass_on_a_clean_lake_and_catch_each_fault(hand: HandLake) ->
         assert _data_test(con, "test_actions_in_range") == []
         assert _data_test(con, "test_twins_share_seed") == []
         assert _data_test(con, "test_moves_match_speeds") == []
+        assert _data_test(con, "test_step_matches_profile") == []
         assert _data_test(con, "test_steps_committed", str(hand.root)) == []
 
     # a duplicated row, an action out of range, one by an HV, a jump, a gap without leader
