@@ -234,3 +234,19 @@ def test_report_over_a_lake_without_training_says_what_is_missing(
     seen = open_report(index, tmp_path / "chromium")
     errors, requests = problems(seen["events"])
     assert seen["state"] == "done" and errors == [] and requests == []
+
+
+def test_report_over_a_catalog_without_the_query_relations(
+    smoke_lake: Path, tmp_path: Path
+) -> None:
+    """Only the table views: the training curves still draw, the rest names what it needs."""
+    from lake.catalog import build_catalog
+
+    lake = tmp_path / "lake"
+    shutil.copytree(smoke_lake, lake, ignore=shutil.ignore_patterns("catalog.duckdb*"))
+    build_catalog(lake)  # no queries/*.sql
+    result = run_cli("viz", "report", "--lake", str(lake), "--out", str(tmp_path / "out"))
+    assert "missing: pareto: pareto: not installed in the catalog" in result.stdout
+    assert "missing: lane_changes: lane_change_freq: not installed" in result.stdout
+    page = (tmp_path / "out" / "smoke" / "index.html").read_text()
+    assert "No headline figures" in page

@@ -71,10 +71,12 @@ def cmd_report(args: argparse.Namespace) -> int:
             report = write_report(con, run, Path(args.out), png=args.png)
         except LookupError as e:
             raise SystemExit(f"viz report: {e}") from None
-    size_mb = sum(p.stat().st_size for p in report.files) / 1e6
+    page_mb = report.index.stat().st_size / 1e6
+    figures_mb = sum(p.stat().st_size for p in report.files if p != report.index) / 1e6
     print(
         f"report: run {run}: {len(report.drawn)} figure(s) drawn, {len(report.missing)} missing -> "
-        f"{report.index} ({size_mb:.1f} MB) in {time.perf_counter() - start:.1f} s"
+        f"{report.index} ({page_mb:.1f} MB; figures/ {figures_mb:.1f} MB) in "
+        f"{time.perf_counter() - start:.1f} s"
     )
     for name, why in report.missing:
         print(f"  missing: {name}: {why}")

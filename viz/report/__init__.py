@@ -171,6 +171,9 @@ def write_report(con: duckdb.DuckDBPyConnection, run: str, out: Path, png: bool 
     report = Report(folder / "index.html")
     sections, specs = [], {}
     for key, title, build, label in FIGURES:
+        # a figure not drawn this time must not leave last time's files behind
+        for stale in (folder / "figures" / f"{key}.vl.json", folder / "figures" / f"{key}.png"):
+            stale.unlink(missing_ok=True)
         ctx.datasets.clear()
         item = build(ctx)
         sections.append((key, title, item))

@@ -316,7 +316,6 @@ def lambda_loss(ctx: Context) -> Figure | Missing:
                 "which:N",
                 title=None,
                 scale=alt.Scale(domain=rules["which"].to_list(), range=[DRL_COLOR, BASELINE_COLOR]),
-                legend=alt.Legend(orient="top-right"),
             ),
             strokeDash=alt.StrokeDash(
                 "which:N", scale=alt.Scale(domain=rules["which"].to_list(), range=[[1, 0], [6, 4]])
