@@ -1,94 +1,11 @@
--- platoons: per time step, the paper's constant-time-headway (CTH) platoons of AVs.
---
--- An AV is linked to its same-lane leader when the leader is an AV and the gap is at most
--- u * h_s + d0_m, u the follower's speed (h_s = h*_AA = 1 s, d0_m = 1 m, the paper's values).
--- A platoon is a maximal chain of linked AVs; a chain that closes around the ring (every
--- vehicle of a lane an AV, every one linked) is one platoon. Pe = share of AVs in platoons,
--- Ps = platoons per AV (one leader each), B = Pe - Ps.
---
--- "Gap": with net_of_min_gap (the default) the gap compared is the bumper-to-bumper gap less
--- SUMO's minGap, i.e. the distance TraCI's getLeader reports and the one IDM's equilibrium
--- s* = minGap + u * tau is measured against, so d0_m is the slack over that equilibrium. The
--- other readings stay available: net_of_min_gap := false compares the bumper-to-bumper gap
--- itself (literal reading), and adding d0_m := 2.5 makes d0 the AVs' own minGap.
---
--- Counting without walking chains: each lane's leader relation is one cycle, so the links form
--- paths and at most one closed ring per lane. Each path has one head (the front AV: followed
--- by a linked AV, not linked itself), so platoons = heads + closed rings, and a lane whose
--- links leave no head is a closed ring.
+-- platoons: per time step, the paper's constant-time-headway (CTH) platoons of AVs: the AVs,
+-- those in platoons, the platoons, Pe = share of AVs in platoons, Ps = platoons per AV (one
+-- leader each) and B = Pe - Ps. The links and the chain counting are `platoon_links`, whose
+-- file says what "linked" and "gap" mean; the parameters are the same.
 create or replace macro platoons(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
-with links as (
-    select
-        s.run,
-        s.phase,
-        s.scenario,
-        s.episode,
-        s.t,
-        s.lane,
-        s.veh,
-        s.leader
-    from steps as s
-    inner join vehicles as l
-        on
-            l.run = s.run
-            and l.phase = s.phase
-            and l.scenario = s.scenario
-            and l.episode = s.episode
-            and l.veh = s.leader
-    inner join config as c on c.run = s.run
-    where
-        s.cls = 'AV'
-        and l.cls = 'AV'
-        and s.gap_m - case when net_of_min_gap then c.min_gap_m else 0 end
-        <= s.speed_mps * h_s + d0_m
-),
-
-ends as (
-    -- each link marks its follower (role 1) and its leader (role 2)
-    select
-        run,
-        phase,
-        scenario,
-        episode,
-        t,
-        lane,
-        unnest([veh, leader]) as veh,
-        unnest([1, 2]) as role
-    from links
-),
-
-members as (
-    -- every AV in a platoon, with the roles it has (3: both, inside a chain; 2: the head)
-    select
-        run,
-        phase,
-        scenario,
-        episode,
-        t,
-        lane,
-        veh,
-        bit_or(role) as roles
-    from ends
-    group by all
-),
-
-lanes as (
-    select
-        run,
-        phase,
-        scenario,
-        episode,
-        t,
-        lane,
-        count(*) as n_members,
-        count(*) filter (where roles = 2) as n_heads
-    from members
-    group by all
-),
-
-parts as (
-    -- AV counts and platoon counts side by side: a union rather than a left join, so that a
-    -- filter on the keys reaches both scans of steps
+with parts as (
+    -- every step's AV count beside the platoon counts of the steps that have links: a union
+    -- rather than a left join, so that a filter on the keys reaches both scans of steps
     select
         run,
         phase,
@@ -96,7 +13,7 @@ parts as (
         episode,
         t,
         count(*) filter (where cls = 'AV') as n_av,
-        0 as n_members,
+        0 as n_av_in_platoons,
         0 as n_platoons
     from steps
     group by all
@@ -108,10 +25,9 @@ parts as (
         episode,
         t,
         0 as n_av,
-        n_members,
-        -- a lane whose links leave no head is one closed ring
-        case when n_heads = 0 then 1 else n_heads end as n_platoons
-    from lanes
+        n_av_in_platoons,
+        n_platoons
+    from platoon_links(h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap)
 ),
 
 counts as (
@@ -122,7 +38,7 @@ counts as (
         episode,
         t,
         cast(sum(n_av) as bigint) as n_av,
-        cast(sum(n_members) as bigint) as n_av_in_platoons,
+        cast(sum(n_av_in_platoons) as bigint) as n_av_in_platoons,
         cast(sum(n_platoons) as bigint) as n_platoons
     from parts
     group by all

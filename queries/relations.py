@@ -11,6 +11,7 @@ RELATIONS = (
     "lane_change_freq",
     "lane_change_summary",
     "platoons",
+    "platoon_links",
     "hellinger",
     "spatial_org",
     "spatial_org_gain",
