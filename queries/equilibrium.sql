@@ -6,6 +6,7 @@
 -- below spacing_tol (see `dispersion`). eq_t_s is the first step of the first unbroken run of
 -- such steps lasting at least hold_s; null when the episode never has one. The window is
 -- [eq_t_s, eq_t_s + window_s); window_complete says whether the episode lasts that long.
+-- (The paper writes the tolerances in m/s and m, but after standardising they are pure numbers.)
 create or replace macro equilibrium(
     speed_tol := 0.2,
     spacing_tol := 0.35,

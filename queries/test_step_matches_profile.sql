@@ -1,5 +1,6 @@
 -- test_step_matches_profile: data test (must return no rows): episodes whose step length differs
--- from their run profile's, which `config` (and so `edie_cells`) takes it from.
+-- from their run profile's, which `config` (and so `edie_cells`) takes it from, or whose run
+-- has no profile snapshot at all (every metric joins `config` and would drop them).
 create or replace macro test_step_matches_profile() as table
 with final as (
     select
