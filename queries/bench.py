@@ -17,7 +17,7 @@ from typing import Any
 
 import duckdb
 
-from lake.bench import figure, print_figures
+from lake.bench import figure, print_figures, record_figures
 from lake.catalog import connect
 from lake.schema import lake_root
 
@@ -83,8 +83,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m queries.bench", description=__doc__)
     parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--record", action="store_true", help="merge into reports/bench.json")
     args = parser.parse_args(argv)
-    print_figures(bench_metrics(lake_root(args.lake), args.repeats))
+    figures = bench_metrics(lake_root(args.lake), args.repeats)
+    print_figures(figures)
+    if args.record:
+        record_figures(figures)
 
 
 if __name__ == "__main__":
