@@ -31,6 +31,8 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m collect.bench
+	$(PY) -m collect run --profile bench --lake data/bench-lake
+	$(PY) -m queries.bench --lake data/bench-lake --record
 
 catalog: $(STAMP)
 	$(PY) -m lake catalog --lake $(LAKE)
