@@ -45,7 +45,7 @@ clean:
 
 # Headless Chromium for the report's browser test: Debian's package, installed once.
 chromium:
-	command -v chromium >/dev/null || (apt-get update && apt-get install -y chromium)
+	command -v chromium >/dev/null || (apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium)
 
 # `make report [LAKE=...] [RUN=...]`: reports/<run>/index.html (offline) and its figures as PNG.
 RUN ?=
