@@ -250,3 +250,15 @@ def test_report_over_a_catalog_without_the_query_relations(
     assert "missing: lane_changes: lane_change_freq: not installed" in result.stdout
     page = (tmp_path / "out" / "smoke" / "index.html").read_text()
     assert "No headline figures" in page
+
+
+def test_thinning_keeps_every_nth_point_and_says_so() -> None:
+    import polars as pl
+
+    from viz.report.style import thin
+
+    small = pl.DataFrame({"x": range(10)})
+    assert thin(small, 10) == (small, "")
+    drawn, note = thin(pl.DataFrame({"x": range(45_001)}), 20_000)
+    assert drawn["x"].to_list() == list(range(0, 45_001, 3))
+    assert note == " Points drawn: one in 3 of 45,001."

@@ -26,6 +26,7 @@ from viz.report.style import (
     SPEED_TITLE,
     fmt,
     scenario_parts,
+    thin,
 )
 from viz.sources import Missing
 
@@ -221,7 +222,7 @@ def idm_fit(ctx: Context) -> Figure | Missing:
     if isinstance(b, Missing):
         return b
     cells = b.cells.filter(pl.col("phase") == "baseline")
-    charts = []
+    charts, notes = [], []
     for cls, nominal, color, speed, alone in (
         ("HV", b.game.hv, HV_COLOR, "u_hv_mps", 0),
         ("AV", b.game.av, AV_COLOR, "u_av_mps", 100),
@@ -235,6 +236,8 @@ def idm_fit(ctx: Context) -> Figure | Missing:
             .otherwise(pl.lit("mixed traffic"))
             .alias("source"),
         )
+        points, note = thin(points)
+        notes.append(note)
         k = np.linspace(0.0, nominal.jam_density_vpm, 200)
         curve = pl.DataFrame({"rho_vpm": k, "speed_mph": nominal.speed_mps(k) / MPS_PER_MPH})
         dots = (
@@ -284,7 +287,8 @@ def idm_fit(ctx: Context) -> Figure | Missing:
         "Per class, the IDM equilibrium speed u_i(k) with the simulation's parameters (black) "
         "and the class's mean speed in each no-control Edie cell against the cell's total "
         "density (points; single-class rings where the run has them). "
-        + (check + "." if check else "The run has no single-class ring to check u_i(k) on."),
+        + (check + "." if check else "The run has no single-class ring to check u_i(k) on.")
+        + "".join(dict.fromkeys(notes)),
         chart,
     )
 
@@ -340,8 +344,12 @@ def fundamental_diagrams(ctx: Context) -> Figure | Missing:
     if isinstance(b, Missing):
         return b
     fd = b.fundamental
-    points = fd.points.with_columns(
-        series=pl.col("phase").replace_strict(PHASE_LABELS, default=pl.col("phase"))
+    points = fd.points.select(
+        "scenario",
+        "av_percent",
+        "rho_vpm",
+        "q_vph_lane",
+        series=pl.col("phase").replace_strict(PHASE_LABELS, default=pl.col("phase")),
     )
     shares = sorted(points["av_percent"].unique().to_list())
     if not shares:
@@ -363,10 +371,12 @@ def fundamental_diagrams(ctx: Context) -> Figure | Missing:
     top = max(80.0, 10 * math.ceil((points["rho_vpm"].max() or 0) / 10 + 0.5))
     x = alt.X("rho_vpm:Q", title=DENSITY_TITLE, scale=alt.Scale(domain=[0, top]))
     y = alt.Y("q_vph_lane:Q", title=FLOW_TITLE)
-    charts = []
+    charts, notes = [], []
     for share in shares:
+        drawn, note = thin(points.filter(pl.col("av_percent") == share).drop("av_percent"))
+        notes.append(note)
         dots = (
-            alt.Chart(ctx.data(points.filter(pl.col("av_percent") == share), 3))
+            alt.Chart(ctx.data(drawn, 3))
             .mark_circle(size=12, opacity=0.4)
             .encode(
                 x=x,
@@ -424,7 +434,7 @@ def fundamental_diagrams(ctx: Context) -> Figure | Missing:
         "Flow against total density of the Edie cells (points: DRL control red, no control "
         "blue) with the game's collective-rationality (black) and fully mixed 1-pipe (grey) "
         "curves along the share's density ray; the table sets the maximum-flow improvements "
-        "beside the paper's.",
+        "beside the paper's." + "".join(dict.fromkeys(notes)),
         chart,
         table,
     )
@@ -441,6 +451,7 @@ def surplus_vs_gain(ctx: Context) -> Figure | Missing:
     pts = pts.with_columns(
         av_share=pl.Series([scenario_parts(name)[1] for name in pts["scenario"]], dtype=pl.Int64)
     )
+    drawn, note = thin(pts)
     lo, hi = float(pts["gain"].min()), float(pts["gain"].max())
     line_df = pl.DataFrame(
         {
@@ -449,7 +460,7 @@ def surplus_vs_gain(ctx: Context) -> Figure | Missing:
         }
     )
     dots = (
-        alt.Chart(ctx.data(pts))
+        alt.Chart(ctx.data(drawn))
         .mark_circle(opacity=0.5)
         .encode(
             x=alt.X("gain:Q", title="improvement of spatial organisation ΔM"),
@@ -483,6 +494,6 @@ def surplus_vs_gain(ctx: Context) -> Figure | Missing:
         f"the cell's class densities against the mean spatial organisation gain over its steps, "
         f"with the least-squares line: slope {fmt(reg.slope)}, intercept {fmt(reg.intercept)}, "
         f"p = {fmt(reg.p_value, 2)}, Pearson r = {fmt(reg.r, 2)}, n = {reg.n} (paper: 2.34, 3.18, "
-        "p ≈ 0, r = 0.53).",
+        "p ≈ 0, r = 0.53)." + note,
         chart,
     )

@@ -49,6 +49,20 @@ def rows(df: pl.DataFrame, digits: int = 4) -> list[dict[str, Any]]:
     return out
 
 
+MAX_POINTS = 20_000  # scatter points per chart: past this a browser draws and hovers slowly
+
+
+def thin(df: pl.DataFrame, max_rows: int = MAX_POINTS) -> tuple[pl.DataFrame, str]:
+    """At most `max_rows` rows (every n-th, deterministic) and a caption note when thinned.
+
+    Only what is drawn is thinned: every statistic a figure states comes from all the rows.
+    """
+    if df.height <= max_rows:
+        return df, ""
+    step = math.ceil(df.height / max_rows)
+    return df.gather_every(step), f" Points drawn: one in {step} of {df.height:,}."
+
+
 def fmt(value: Any, digits: int = 3) -> str:
     """A number for tables and captions: '—' for missing, else `digits` significant digits."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
