@@ -73,6 +73,14 @@ class Page:
                 return message["result"]
             self.events.append(message)
 
+    def wait_for(self, method: str, timeout_s: float) -> None:
+        """Read events until one named `method` has arrived (it may have already)."""
+        deadline = time.monotonic() + timeout_s
+        while not any(e.get("method") == method for e in self.events):
+            if time.monotonic() > deadline:
+                raise AssertionError(f"no {method} within {timeout_s} s")
+            self.events.append(json.loads(self.ws.recv()))
+
     def evaluate(self, expression: str):
         result = self.send("Runtime.evaluate", expression=expression, returnByValue=True)
         return result["result"].get("value")
@@ -95,6 +103,7 @@ def open_report(index: Path, profile_dir: Path) -> dict:
         for domain in ("Network", "Runtime", "Log", "Page"):
             page.send(f"{domain}.enable")
         page.send("Page.navigate", url=index.resolve().as_uri())
+        page.wait_for("Page.loadEventFired", BROWSER_TIMEOUT_S)  # the page's own context exists
         deadline = time.monotonic() + BROWSER_TIMEOUT_S
         state = None
         while state not in ("done", "failed"):
