@@ -126,8 +126,28 @@ def open_report(index: Path, profile_dir: Path) -> dict:
                })"""
         )
         status = page.evaluate("window.ringlakeReport")
+        # work every selector once: a scenario picked, a phase shown alone
+        selectors = page.evaluate(
+            """(() => {
+                 const selects = Array.from(document.querySelectorAll('.chart select'));
+                 for (const s of selects) {
+                   s.value = s.options[s.options.length - 1].value;
+                   s.dispatchEvent(new Event('change'));
+                 }
+                 const radios = Array.from(document.querySelectorAll('.chart input[type=radio]'));
+                 if (radios.length) radios[radios.length - 1].click();
+                 return selects.length + radios.length;
+               })()"""
+        )
+        time.sleep(0.5)
         page.send("Runtime.evaluate", expression="1")  # flush events queued so far
-        return {"state": state, "charts": charts, "status": status, "events": page.events}
+        return {
+            "state": state,
+            "charts": charts,
+            "status": status,
+            "selectors": selectors,
+            "events": page.events,
+        }
     finally:
         page.close()
 
@@ -181,6 +201,8 @@ def test_report_draws_every_figure_offline(report: Path, smoke_lake: Path, drawn
     if {"train", "eval", "baseline"} <= phases:
         assert keys == [key for key, *_ in FIGURES]  # a full lake draws every figure
     assert sorted(drawn["status"]["drawn"]) == sorted(keys)
+    if "lane_changes" in keys:
+        assert drawn["selectors"] >= 2  # the scenario pickers and the phase buttons
     for key, tag, width, height, inked in drawn["charts"]:
         assert tag in ("CANVAS", "svg"), key
         assert width >= 200 and height >= 150, (key, width, height)

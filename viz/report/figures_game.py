@@ -371,12 +371,21 @@ def fundamental_diagrams(ctx: Context) -> Figure | Missing:
     top = max(80.0, 10 * math.ceil((points["rho_vpm"].max() or 0) / 10 + 0.5))
     x = alt.X("rho_vpm:Q", title=DENSITY_TITLE, scale=alt.Scale(domain=[0, top]))
     y = alt.Y("q_vph_lane:Q", title=FLOW_TITLE)
+    both = "both phases"
+    phase = alt.param(
+        name="fd_phase",
+        value=both,
+        bind=alt.binding_radio(
+            options=[both, PHASE_LABELS["eval"], PHASE_LABELS["baseline"]], name="points: "
+        ),
+    )
     charts, notes = [], []
     for share in shares:
         drawn, note = thin(points.filter(pl.col("av_percent") == share).drop("av_percent"))
         notes.append(note)
         dots = (
             alt.Chart(ctx.data(drawn, 3))
+            .transform_filter(f"fd_phase == '{both}' || datum.series == fd_phase")
             .mark_circle(size=12, opacity=0.4)
             .encode(
                 x=x,
@@ -412,7 +421,7 @@ def fundamental_diagrams(ctx: Context) -> Figure | Missing:
         charts.append(
             alt.layer(dots, lines).properties(width=300, height=240, title=f"{share} % AV")
         )
-    chart = alt.hconcat(*charts)
+    chart = alt.hconcat(*charts).add_params(phase)
     gains = fd.gains.filter(pl.col("av_percent").is_in(shares))
     paper = {25: 90, 50: 130, 75: 98}
     rows = "".join(
