@@ -18,7 +18,7 @@ import duckdb
 import polars as pl
 
 from viz.report.style import rows
-from viz.sources import Missing, relations, require
+from viz.sources import Missing, require
 
 
 @dataclass(frozen=True)
@@ -48,16 +48,12 @@ class Context:
         return alt.Data(name=f"data-{digest}")
 
     @functools.cached_property
-    def relations(self) -> set[str]:
-        return relations(self.con)
-
-    @functools.cached_property
     def phases(self) -> dict[str, int]:
         """Committed episodes per phase of the run."""
-        rows = self.con.execute(
+        counts = self.con.execute(
             "select phase, count(*) from episodes where run = ? group by phase", [self.run]
         ).fetchall()
-        return dict(rows)
+        return dict(counts)
 
     def need(
         self, *, phases: tuple[str, ...] = (), relations: tuple[str, ...] = ()

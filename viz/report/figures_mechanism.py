@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import html
+
 import altair as alt
 import polars as pl
 
@@ -95,7 +97,7 @@ def _significance_table(ctx: Context) -> str:
     order = {"ALL": 0, "HV": 1, "AV": 2}
     records.sort(key=lambda r: (r["scenario"] != "ALL", r["scenario"], order.get(r["cls"], 3)))
     rows = "".join(
-        f"<tr><td>{'all (pooled)' if r['scenario'] == 'ALL' else r['scenario']}</td>"
+        f"<tr><td>{'all (pooled)' if r['scenario'] == 'ALL' else html.escape(r['scenario'])}</td>"
         f"<td>{CLASS_LABELS.get(r['cls'], r['cls'])}</td><td>{r['n_eval']}</td>"
         f"<td>{r['n_baseline']}</td><td>{fmt(r['mean_eval'])}</td><td>{fmt(r['mean_baseline'])}"
         f"</td><td>{fmt(r['p_value'], 3)}</td><td>{'yes' if r['significant'] else 'no'}</td></tr>"
