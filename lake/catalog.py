@@ -1,13 +1,19 @@
-"""The DuckDB catalog: `catalog.duckdb` in the lake root, with a view per table.
+"""The DuckDB catalog: `catalog.duckdb` in the lake root, a snapshot of the committed episodes.
 
-Views use absolute paths, so the catalog works from any working directory. The `steps` and
-`vehicles` views keep only committed episodes (those with an `episodes` record): a file whose
-episode died before its commit record is never visible.
+Building the catalog lists the episodes committed at that moment (those with an `episodes`
+record) and defines the `steps`, `vehicles` and `episodes` views over the lake's files restricted
+to them, partition by partition (`episode <= n` where a partition's episodes are 0..n, an explicit
+list otherwise): a file whose episode died before its commit record, or that is published after
+the snapshot, is never visible, and the restriction costs nothing per row (no join). Every
+collection rebuilds the catalog when it ends; `python -m lake catalog` rebuilds it at any time.
+The file is replaced atomically, so open readers keep the snapshot they had. Views use absolute
+paths, so the catalog works from any working directory.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -34,25 +40,53 @@ def _duckdb_type(t: pa.DataType) -> str:
     }[t]
 
 
-def _source(lake: Path, table: str) -> str:
-    """A relation over a table's files, or an empty relation of the right types if it has none."""
-    if any((lake / table).glob("**/*.parquet")):
-        glob = (lake / table).as_posix() + "/**/*.parquet"
-        return f"read_parquet('{glob}', {_HIVE})"
+def committed(lake: Path) -> dict[tuple[str, str, str], list[int]]:
+    """The committed episodes of every (run, phase, scenario), from the `episodes` records."""
+    found: dict[tuple[str, str, str], list[int]] = {}
+    for record in (Path(lake) / "episodes").glob("run=*/phase=*/scenario=*/episode-*.parquet"):
+        run, phase, scenario = (part.split("=", 1)[1] for part in record.parts[-4:-1])
+        found.setdefault((run, phase, scenario), []).append(int(record.stem.split("-")[1]))
+    return {key: sorted(episodes) for key, episodes in sorted(found.items())}
+
+
+def _quote(value: str) -> str:
+    return "'" + value.replace("'", "''") + "'"
+
+
+def snapshot_filter(snapshot: dict[tuple[str, str, str], list[int]]) -> str:
+    """A predicate on (run, phase, scenario, episode) true exactly for the snapshot's episodes."""
+    terms = []
+    for (run, phase, scenario), episodes in snapshot.items():
+        if episodes == list(range(len(episodes))):
+            which = f"episode <= {len(episodes) - 1}"
+        else:
+            which = f"episode in ({', '.join(map(str, episodes))})"
+        terms.append(
+            f"(run = {_quote(run)} and phase = {_quote(phase)} "
+            f"and scenario = {_quote(scenario)} and {which})"
+        )
+    return " or ".join(terms)
+
+
+def _empty(table: str) -> str:
     columns = [f"cast(null as {_duckdb_type(f.type)}) as {f.name}" for f in SCHEMAS[table]]
     columns += [f"cast(null as VARCHAR) as {k}" for k in PARTITION_KEYS]
-    return f"(select {', '.join(columns)} where false)"
+    return f"select {', '.join(columns)} where false"
 
 
 def view_sql(lake: Path) -> list[str]:
     lake = Path(lake).resolve()
-    keys = ", ".join(PARTITION_KEYS + ("episode",))
-    statements = [f"create or replace view episodes as select * from {_source(lake, 'episodes')}"]
-    for table in ("steps", "vehicles"):
-        statements.append(
-            f"create or replace view {table} as select t.* from {_source(lake, table)} as t "
-            f"semi join episodes using ({keys})"
-        )
+    snapshot = committed(lake)
+    statements = []
+    for table in ("episodes", "steps", "vehicles"):
+        if snapshot:
+            glob = (lake / table).as_posix() + "/**/*.parquet"
+            body = (
+                f"select * from read_parquet('{glob}', {_HIVE}) where {snapshot_filter(snapshot)}"
+            )
+        else:
+            body = _empty(table)
+        statements.append(f"create or replace view {table} as {body}")
     runs = (lake / "runs").as_posix() + "/run=*/run.json"
     if any((lake / "runs").glob("run=*/run.json")):
         statements.append(
@@ -75,11 +109,14 @@ def build_catalog(lake: Path, extra_sql: Iterable[Path] = ()) -> Path:
     lake = Path(lake)
     lake.mkdir(parents=True, exist_ok=True)
     path = lake / CATALOG_NAME
-    with duckdb.connect(str(path)) as con:
+    temp = path.with_name(path.name + ".inprogress")
+    temp.unlink(missing_ok=True)
+    with duckdb.connect(str(temp)) as con:
         for statement in view_sql(lake):
             con.execute(statement)
         for sql_file in extra_sql:
             con.execute(Path(sql_file).read_text())
+    os.replace(temp, path)
     return path
 
 

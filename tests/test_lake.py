@@ -168,13 +168,22 @@ def test_an_orphan_steps_file_is_invisible_and_reported(smoke_lake: Path, tmp_pa
     lake = tmp_path / "lake"
     shutil.copytree(smoke_lake, lake)
     record = lake / "episodes/run=smoke/phase=baseline/scenario=d70_av75/episode-00001.parquet"
+    saved = record.read_bytes()
     record.unlink()
     run_cli("lake", "--lake", str(lake), "catalog")
-    with connect(lake) as con:
-        visible = con.execute(
-            "select count(distinct (scenario, episode)) from steps where phase = 'baseline'"
-        ).fetchone()[0]
-    assert visible == 2 * SMOKE.eval.episodes - 1
+
+    def visible() -> int:
+        with connect(lake) as con:
+            return con.execute(
+                "select count(distinct (scenario, episode)) from steps where phase = 'baseline'"
+            ).fetchone()[0]
+
+    assert visible() == 2 * SMOKE.eval.episodes - 1
     result = run_cli("lake", "--lake", str(lake), "check", check=False)
     assert result.returncode == 1
     assert "no commit record" in result.stdout
+    # the catalog is a snapshot: an episode committed after it appears once it is rebuilt
+    record.write_bytes(saved)
+    assert visible() == 2 * SMOKE.eval.episodes - 1
+    run_cli("lake", "--lake", str(lake), "catalog")
+    assert visible() == 2 * SMOKE.eval.episodes
