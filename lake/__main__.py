@@ -17,18 +17,24 @@ def _print_relation(con, sql: str, max_rows: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m lake", description=__doc__)
-    parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
+    # --lake before or after the command: `python -m lake --lake L check` = `... check --lake L`
+    lake_option = argparse.ArgumentParser(add_help=False)
+    lake_option.add_argument(
+        "--lake", default=argparse.SUPPRESS, help="lake root (default: $RINGLAKE_LAKE or data/lake)"
+    )
+    parser = argparse.ArgumentParser(
+        prog="python -m lake", description=__doc__, parents=[lake_option]
+    )
     sub = parser.add_subparsers(dest="command", required=True)
-    check = sub.add_parser("check", help="verify files, schemas and commit records")
+    check = sub.add_parser("check", parents=[lake_option], help="verify files and commit records")
     check.add_argument("--hashes", action="store_true", help="also recompute every steps hash")
-    sub.add_parser("catalog", help="(re)write catalog.duckdb with views and query macros")
-    sql = sub.add_parser("sql", help="run one query against the catalog and print a table")
+    sub.add_parser("catalog", parents=[lake_option], help="(re)write catalog.duckdb")
+    sql = sub.add_parser("sql", parents=[lake_option], help="run one query and print a table")
     sql.add_argument("query")
     sql.add_argument("--max-rows", type=int, default=40)
-    sub.add_parser("shell", help="an interactive SQL prompt on the catalog")
+    sub.add_parser("shell", parents=[lake_option], help="an interactive SQL prompt on the catalog")
     args = parser.parse_args(argv)
-    lake = lake_root(args.lake)
+    lake = lake_root(getattr(args, "lake", None))
 
     if args.command == "check":
         if not lake.exists():

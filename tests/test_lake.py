@@ -185,5 +185,5 @@ def test_an_orphan_steps_file_is_invisible_and_reported(smoke_lake: Path, tmp_pa
     # the catalog is a snapshot: an episode committed after it appears once it is rebuilt
     record.write_bytes(saved)
     assert visible() == 2 * SMOKE.eval.episodes - 1
-    run_cli("lake", "--lake", str(lake), "catalog")
+    run_cli("lake", "catalog", "--lake", str(lake))  # --lake may also follow the command
     assert visible() == 2 * SMOKE.eval.episodes
