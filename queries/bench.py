@@ -2,15 +2,22 @@
 
 The suite is every measurement relation of the catalog, each queried once as a user would
 (`select * from name()`, rows fetched as Arrow), so relations built on others (`spatial_org`,
-`spatial_org_gain`, `pareto`, ...) pay for what they build on again. The reference is one scan
-of the same steps columns through the same `steps` view. Scan and suite alternate, `repeats`
-times, after one warm-up scan, and the medians are kept.
+`spatial_org_gain`, `pareto`, ...) pay for what they build on again; plus what building the
+catalog costs for them: the query files compute the relations' per-step bases at the paper's
+parameters into tables when the catalog is built, so each repeat builds a fresh catalog of the
+lake (in a temporary directory; the lake's own catalog is left alone) and counts the time of
+executing every `queries/*.sql` file into it (macros and tables) as the suite's `materialise`
+part. Defining the `steps`, `vehicles`, `episodes` and `runs` views is not counted: the scan
+needs them too. The reference is one scan of the same steps columns through the same `steps`
+view. Scan and suite alternate, `repeats` times, after one warm-up scan, and the medians are
+kept.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -18,7 +25,7 @@ from typing import Any
 import duckdb
 
 from lake.bench import figure, print_figures, record_figures
-from lake.catalog import connect
+from lake.catalog import query_sql_files, view_sql
 from lake.schema import lake_root
 
 SUITE = (
@@ -57,20 +64,40 @@ def _timed(con: duckdb.DuckDBPyConnection, sql: str) -> float:
     return time.perf_counter() - t0
 
 
+def _build(lake: Path, path: Path) -> tuple[duckdb.DuckDBPyConnection, float]:
+    """A catalog of `lake` at `path`, built as `build_catalog` does, and the time its query
+    files took [s]."""
+    con = duckdb.connect(str(path))
+    for statement in view_sql(lake):
+        con.execute(statement)
+    t0 = time.perf_counter()
+    for sql_file in query_sql_files():
+        con.execute(sql_file.read_text())
+    con.commit()
+    return con, time.perf_counter() - t0
+
+
 def bench_metrics(lake: Path, repeats: int = 3) -> list[dict[str, Any]]:
-    """Figures: `metrics_vs_scan` (suite time against scan time), one per relation, lake size."""
-    with connect(lake) as con:
-        (rows,) = con.sql("select count(*) from steps").fetchall()[0]
-        _timed(con, SCAN_SQL)
-        scans, suites = [], []
-        per_relation: dict[str, list[float]] = {name: [] for name in SUITE}
-        for _ in range(repeats):
-            scans.append(_timed(con, SCAN_SQL))
-            for name in SUITE:
-                per_relation[name].append(_timed(con, f"select * from {name}()"))
-            suites.append(sum(times[-1] for times in per_relation.values()))
+    """Figures: `metrics_vs_scan` (suite time against scan time), its parts, lake size."""
+    scans, suites, builds = [], [], []
+    per_relation: dict[str, list[float]] = {name: [] for name in SUITE}
+    with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
+        for repeat in range(repeats):
+            con, build_s = _build(lake, Path(tmp) / f"catalog-{repeat}.duckdb")
+            with con:
+                if repeat == 0:
+                    (rows,) = con.sql("select count(*) from steps").fetchall()[0]
+                    _timed(con, SCAN_SQL)
+                scans.append(_timed(con, SCAN_SQL))
+                for name in SUITE:
+                    per_relation[name].append(_timed(con, f"select * from {name}()"))
+            builds.append(build_s)
+            suites.append(build_s + sum(times[-1] for times in per_relation.values()))
     scan_s = statistics.median(scans)
     figures = [figure("metrics_vs_scan", statistics.median(suites), "s", scan_s, "<= 3")]
+    figures.append(
+        figure("metrics_materialise_vs_scan", statistics.median(builds), "s", scan_s, "-")
+    )
     figures += [
         figure(f"metrics_{name}_vs_scan", statistics.median(times), "s", scan_s, "-")
         for name, times in per_relation.items()

@@ -3,7 +3,12 @@
 -- (i.e. std / mean, the coefficient of variation; population std, since the step's vehicles
 -- are the whole ring). The spacing is front bumper to front bumper (the gap plus the leader's
 -- length); vehicles alone in their lane have none. Read by `equilibrium`.
-create or replace macro dispersion() as table
+--
+-- It has no parameters, so it is computed once, when the catalog is built (the catalog is a
+-- snapshot of committed episodes, so the table cannot go stale), into `step_counts`: the same
+-- pass keeps each step's per-class vehicle counts and speed sums, which `platoons` (the AV
+-- counts) and `pareto` (class mean speeds over windows) read instead of scanning steps again.
+create or replace table step_counts as
 with spacings as (
     select
         s.run,
@@ -11,6 +16,7 @@ with spacings as (
         s.scenario,
         s.episode,
         s.t,
+        s.cls,
         cast(s.speed_mps as double) as speed_mps,
         s.gap_m + c.veh_length_m as spacing_m
     from steps as s
@@ -28,9 +34,31 @@ final as (
         avg(speed_mps) as speed_mean_mps,
         stddev_pop(speed_mps) / nullif(avg(speed_mps), 0) as speed_sd,
         avg(spacing_m) as spacing_mean_m,
-        stddev_pop(spacing_m) / nullif(avg(spacing_m), 0) as spacing_sd
+        stddev_pop(spacing_m) / nullif(avg(spacing_m), 0) as spacing_sd,
+        count(*) filter (where cls = 'AV') as n_av,
+        count(*) filter (where cls = 'HV') as n_hv,
+        sum(speed_mps) filter (where cls = 'AV') as av_speed_sum_mps,
+        sum(speed_mps) filter (where cls = 'HV') as hv_speed_sum_mps
     from spacings
     group by all
+)
+
+select * from final;
+
+create or replace macro dispersion() as table
+with final as (
+    select
+        run,
+        phase,
+        scenario,
+        episode,
+        t,
+        n_vehicles,
+        speed_mean_mps,
+        speed_sd,
+        spacing_mean_m,
+        spacing_sd
+    from step_counts
 )
 
 select * from final

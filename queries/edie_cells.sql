@@ -7,7 +7,7 @@
 -- crosses a boundary inside a cell leaves its distance and time in the sections it was in.
 -- Only whole cells (t0_s + dt_s <= sim_s) are kept; dt_s should be a multiple of step_s.
 -- Every cell appears for every class, with zero ttd/tts (and null speed) when the class is absent.
-create or replace macro edie_cells(dx_m := 250, dt_s := 8) as table
+create or replace macro edie_cells_from_steps(dx_m := 250, dt_s := 8) as table
 with moves as (
     select
         s.run,
@@ -152,4 +152,17 @@ final as (
     inner join config as c using (run)
 )
 
-select * from final
+select * from final;
+
+-- At the paper's parameters the relation is read from a table computed once, when the catalog
+-- is built (the catalog is a snapshot of committed episodes, so the table cannot go stale);
+-- other parameters compute it from steps. Exactly one branch survives constant folding.
+create or replace table edie_cells_defaults as
+select * from edie_cells_from_steps();
+
+create or replace macro edie_cells(dx_m := 250, dt_s := 8) as table
+select * from edie_cells_defaults
+where dx_m = 250 and dt_s = 8
+union all
+select * from edie_cells_from_steps(dx_m := dx_m, dt_s := dt_s)
+where not (dx_m = 250 and dt_s = 8)

@@ -1,6 +1,6 @@
 -- lane_change_freq: per vehicle per episode, the lane changes it completed from from_s on
 -- (the paper leaves out the 100 s loading period); vehicles that never change lane count 0.
-create or replace macro lane_change_freq(from_s := 100) as table
+create or replace macro lane_change_freq_from_steps(from_s := 100) as table
 with final as (
     select
         run,
@@ -14,4 +14,17 @@ with final as (
     group by all
 )
 
-select * from final
+select * from final;
+
+-- At the paper's parameters the relation is read from a table computed once, when the catalog
+-- is built (the catalog is a snapshot of committed episodes, so the table cannot go stale);
+-- other parameters compute it from steps. Exactly one branch survives constant folding.
+create or replace table lane_change_freq_defaults as
+select * from lane_change_freq_from_steps();
+
+create or replace macro lane_change_freq(from_s := 100) as table
+select * from lane_change_freq_defaults
+where from_s = 100
+union all
+select * from lane_change_freq_from_steps(from_s := from_s)
+where not (from_s = 100)

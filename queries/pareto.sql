@@ -99,14 +99,20 @@ windows as (
 ),
 
 class_speeds as (
+    -- pooled over vehicle-timesteps, from each step's class speed sums and counts (kept by
+    -- `dispersion`), so that no window reads steps
     select
         s.run,
         s.scenario,
-        avg(s.speed_mps) filter (where s.phase = 'eval' and s.cls = 'AV') as av_eval_mps,
-        avg(s.speed_mps) filter (where s.phase = 'baseline' and s.cls = 'AV') as av_baseline_mps,
-        avg(s.speed_mps) filter (where s.phase = 'eval' and s.cls = 'HV') as hv_eval_mps,
-        avg(s.speed_mps) filter (where s.phase = 'baseline' and s.cls = 'HV') as hv_baseline_mps
-    from steps as s
+        sum(s.av_speed_sum_mps) filter (where s.phase = 'eval')
+        / nullif(sum(s.n_av) filter (where s.phase = 'eval'), 0) as av_eval_mps,
+        sum(s.av_speed_sum_mps) filter (where s.phase = 'baseline')
+        / nullif(sum(s.n_av) filter (where s.phase = 'baseline'), 0) as av_baseline_mps,
+        sum(s.hv_speed_sum_mps) filter (where s.phase = 'eval')
+        / nullif(sum(s.n_hv) filter (where s.phase = 'eval'), 0) as hv_eval_mps,
+        sum(s.hv_speed_sum_mps) filter (where s.phase = 'baseline')
+        / nullif(sum(s.n_hv) filter (where s.phase = 'baseline'), 0) as hv_baseline_mps
+    from step_counts as s
     inner join windows as w using (run, phase, scenario, episode)
     where s.phase in ('eval', 'baseline') and s.t >= w.start_s and s.t < w.end_s
     group by all

@@ -17,7 +17,7 @@
 -- paths and at most one closed ring per lane. Each path has one head (the front AV: followed
 -- by a linked AV, not linked itself), so platoons = heads + closed rings, and a lane whose
 -- links leave no head is a closed ring.
-create or replace macro platoon_links(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
+create or replace macro platoon_links_from_steps(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
 with links as (
     select
         s.run,
@@ -101,4 +101,17 @@ final as (
     group by all
 )
 
-select * from final
+select * from final;
+
+-- At the paper's parameters the relation is read from a table computed once, when the catalog
+-- is built (the catalog is a snapshot of committed episodes, so the table cannot go stale);
+-- other parameters compute it from steps. Exactly one branch survives constant folding.
+create or replace table platoon_links_defaults as
+select * from platoon_links_from_steps();
+
+create or replace macro platoon_links(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
+select * from platoon_links_defaults
+where h_s = 1.0 and d0_m = 1.0 and net_of_min_gap
+union all
+select * from platoon_links_from_steps(h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap)
+where not (h_s = 1.0 and d0_m = 1.0 and net_of_min_gap)

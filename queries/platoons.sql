@@ -4,19 +4,18 @@
 -- file says what "linked" and "gap" mean; the parameters are the same.
 create or replace macro platoons(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
 with parts as (
-    -- every step's AV count beside the platoon counts of the steps that have links: a union
-    -- rather than a left join, so that a filter on the keys reaches both scans of steps
+    -- every step's AV count (kept by `dispersion`) beside the platoon counts of the steps that
+    -- have links: a union rather than a left join, so that a filter on the keys reaches both
     select
         run,
         phase,
         scenario,
         episode,
         t,
-        count(*) filter (where cls = 'AV') as n_av,
+        n_av,
         0 as n_av_in_platoons,
         0 as n_platoons
-    from steps
-    group by all
+    from step_counts
     union all
     select
         run,

@@ -212,9 +212,12 @@ def _numpy_hellinger(s: Steps, cells: int = 10) -> tuple[np.ndarray, np.ndarray,
     return pairs, h1, h2
 
 
-def test_hellinger_matches_numpy(steps: Steps, con: duckdb.DuckDBPyConnection) -> None:
-    pairs, h1, h2 = _numpy_hellinger(steps)
-    got = _by_key(fetch(con, "hellinger").to_pylist(), "t")
+# the default (read from the catalog's table), a computed count of cells, and one past the
+# 16 cells whose counts the computation packs into one integer per lane
+@pytest.mark.parametrize("cells", [10, 7, 20])
+def test_hellinger_matches_numpy(steps: Steps, con: duckdb.DuckDBPyConnection, cells: int) -> None:
+    pairs, h1, h2 = _numpy_hellinger(steps, cells)
+    got = _by_key(fetch(con, "hellinger", cells=cells).to_pylist(), "t")
     assert len(got) == pairs.shape[1]
     for g in range(pairs.shape[1]):
         row = got[(*steps.keys[int(pairs[0, g])], float(pairs[1, g]))]
@@ -382,6 +385,7 @@ def test_bench_metrics_figures(smoke_lake: Path) -> None:
     assert main["value"] > 0 and main["reference"] > 0
     assert main["ratio"] == pytest.approx(main["value"] / main["reference"])
     assert main["value"] == pytest.approx(
-        sum(by_name[f"metrics_{name}_vs_scan"]["value"] for name in SUITE)
+        by_name["metrics_materialise_vs_scan"]["value"]
+        + sum(by_name[f"metrics_{name}_vs_scan"]["value"] for name in SUITE)
     )
     assert by_name["metrics_lake_rows"]["value"] > 0
