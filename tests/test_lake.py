@@ -91,6 +91,7 @@ def test_data_tests_return_no_rows(smoke_lake: Path) -> None:
             "or episode is null or t is null or veh is null",
             "select * from steps where lane not between 0 and 2 or pos_m < 0 or pos_m >= 1000",
             "select * from steps where (leader is null) != (gap_m is null)",
+            "select * from steps where gap_m < 0",  # no vehicle ever overlaps its leader
             "select * from steps where phase = 'baseline' "
             "and (action is not null or reward is not null)",
             "select * from steps s anti join vehicles v using (run, phase, scenario, episode, veh)",
