@@ -84,6 +84,8 @@ with cells as (
 ),
 
 windows as (
+    -- one reference per phase of the cells: an equality on phase reaches every scan inside
+    -- `equilibrium`, so neither computes the train phase (which it would from steps)
     select
         run,
         phase,
@@ -92,7 +94,17 @@ windows as (
         window_start_s,
         window_end_s
     from equilibrium()
-    where run = $run
+    where run = $run and phase = 'eval'
+    union all
+    select
+        run,
+        phase,
+        scenario,
+        episode,
+        window_start_s,
+        window_end_s
+    from equilibrium()
+    where run = $run and phase = 'baseline'
 ),
 
 kept as (

@@ -4,11 +4,13 @@
 -- are the whole ring). The spacing is front bumper to front bumper (the gap plus the leader's
 -- length); vehicles alone in their lane have none. Read by `equilibrium`.
 --
--- It has no parameters, so it is computed once, when the catalog is built (the catalog is a
--- snapshot of committed episodes, so the table cannot go stale), into `step_counts`: the same
--- pass keeps each step's per-class vehicle counts and speed sums, which `platoons` (the AV
--- counts) and `pareto` (class mean speeds over windows) read instead of scanning steps again.
-create or replace table step_counts as
+-- It reads `step_counts`, per step the same figures plus the per-class vehicle counts and speed
+-- sums, which `platoons` (the AV counts) and `pareto` (class mean speeds over windows) read
+-- instead of scanning steps again. `step_counts` takes the baseline and eval rows (those the
+-- paper's analyses read) from a table computed once, when the catalog is built (the catalog is
+-- a snapshot of committed episodes, so the table cannot go stale), and computes the train rows
+-- (about 99% of a paper-scale lake, too many to compute at every build) from steps.
+create or replace macro step_counts_from_steps() as table
 with spacings as (
     select
         s.run,
@@ -44,6 +46,18 @@ final as (
 )
 
 select * from final;
+
+create or replace table step_counts_defaults as
+select * from step_counts_from_steps()
+where phase != 'train';
+
+-- the second branch keeps exactly what the table leaves out; a caller's `phase = 'eval'`
+-- contradicts its `phase = 'train'`, so the planner drops it and reads no train file
+create or replace view step_counts as
+select * from step_counts_defaults
+union all
+select * from step_counts_from_steps()
+where phase = 'train';
 
 create or replace macro dispersion() as table
 with final as (

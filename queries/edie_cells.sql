@@ -154,15 +154,20 @@ final as (
 
 select * from final;
 
--- At the paper's parameters the relation is read from a table computed once, when the catalog
--- is built (the catalog is a snapshot of committed episodes, so the table cannot go stale);
--- other parameters compute it from steps. Exactly one branch survives constant folding.
+-- At the paper's parameters the baseline and eval rows (those the paper's analyses read) come
+-- from a table computed once, when the catalog is built (the catalog is a snapshot of committed
+-- episodes, so the table cannot go stale); the train rows (about 99% of a paper-scale lake, too
+-- many to compute at every build) and other parameters are computed from steps. The second
+-- branch keeps exactly what the table leaves out. A caller's `phase = 'eval'` contradicts its
+-- `phase = 'train'`, so the planner drops it and an eval query reads no train file (a
+-- `phase in (...)` reaches the steps scan too, but not every join inside: prefer equalities).
 create or replace table edie_cells_defaults as
-select * from edie_cells_from_steps();
+select * from edie_cells_from_steps()
+where phase != 'train';
 
 create or replace macro edie_cells(dx_m := 250, dt_s := 8) as table
 select * from edie_cells_defaults
 where dx_m = 250 and dt_s = 8
 union all
 select * from edie_cells_from_steps(dx_m := dx_m, dt_s := dt_s)
-where not (dx_m = 250 and dt_s = 8)
+where not (dx_m = 250 and dt_s = 8) or phase = 'train'

@@ -148,15 +148,20 @@ final as (
 
 select * from final;
 
--- At the paper's parameters the relation is read from a table computed once, when the catalog
--- is built (the catalog is a snapshot of committed episodes, so the table cannot go stale);
--- other parameters compute it from steps. Exactly one branch survives constant folding.
+-- At the paper's parameters the baseline and eval rows (those the paper's analyses read) come
+-- from a table computed once, when the catalog is built (the catalog is a snapshot of committed
+-- episodes, so the table cannot go stale); the train rows (about 99% of a paper-scale lake, too
+-- many to compute at every build) and other parameters are computed from steps. The second
+-- branch keeps exactly what the table leaves out. A caller's `phase = 'eval'` contradicts its
+-- `phase = 'train'`, so the planner drops it and an eval query reads no train file (a
+-- `phase in (...)` reaches the steps scan too, but not every join inside: prefer equalities).
 create or replace table hellinger_defaults as
-select * from hellinger_from_steps();
+select * from hellinger_from_steps()
+where phase != 'train';
 
 create or replace macro hellinger(cells := 10) as table
 select * from hellinger_defaults
 where cells = 10
 union all
 select * from hellinger_from_steps(cells := cells)
-where not (cells = 10)
+where not (cells = 10) or phase = 'train'

@@ -17,7 +17,10 @@
 -- paths and at most one closed ring per lane. Each path has one head (the front AV: followed
 -- by a linked AV, not linked itself), so platoons = heads + closed rings, and a lane whose
 -- links leave no head is a closed ring.
-create or replace macro platoon_links_from_steps(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
+--
+-- `platoon_roles` is the per-vehicle part: per time step, every AV in a platoon, its lane and
+-- the roles it has; `platoon_links` counts it, and `platoon_members` lists it.
+create or replace macro platoon_roles(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
 with links as (
     select
         s.run,
@@ -58,8 +61,9 @@ ends as (
     from links
 ),
 
-members as (
-    -- every AV in a platoon, with the roles it has (3: both, inside a chain; 2: the head)
+final as (
+    -- every AV in a platoon, with the roles it has (1: the tail; 3: both, inside a chain; 2: the
+    -- head)
     select
         run,
         phase,
@@ -71,6 +75,14 @@ members as (
         bit_or(role) as roles
     from ends
     group by all
+)
+
+select * from final;
+
+create or replace macro platoon_links_from_steps(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
+with members as (
+    select *
+    from platoon_roles(h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap)
 ),
 
 lanes as (
@@ -103,15 +115,20 @@ final as (
 
 select * from final;
 
--- At the paper's parameters the relation is read from a table computed once, when the catalog
--- is built (the catalog is a snapshot of committed episodes, so the table cannot go stale);
--- other parameters compute it from steps. Exactly one branch survives constant folding.
+-- At the paper's parameters the baseline and eval rows (those the paper's analyses read) come
+-- from a table computed once, when the catalog is built (the catalog is a snapshot of committed
+-- episodes, so the table cannot go stale); the train rows (about 99% of a paper-scale lake, too
+-- many to compute at every build) and other parameters are computed from steps. The second
+-- branch keeps exactly what the table leaves out. A caller's `phase = 'eval'` contradicts its
+-- `phase = 'train'`, so the planner drops it and an eval query reads no train file (a
+-- `phase in (...)` reaches the steps scan too, but not every join inside: prefer equalities).
 create or replace table platoon_links_defaults as
-select * from platoon_links_from_steps();
+select * from platoon_links_from_steps()
+where phase != 'train';
 
 create or replace macro platoon_links(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
 select * from platoon_links_defaults
 where h_s = 1.0 and d0_m = 1.0 and net_of_min_gap
 union all
 select * from platoon_links_from_steps(h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap)
-where not (h_s = 1.0 and d0_m = 1.0 and net_of_min_gap)
+where not (h_s = 1.0 and d0_m = 1.0 and net_of_min_gap) or phase = 'train'

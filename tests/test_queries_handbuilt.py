@@ -334,6 +334,46 @@ def test_an_hv_between_two_avs_breaks_the_platoon(hand: HandLake) -> None:
     assert by_t[2.0]["n_av"] == 0 and by_t[2.0]["pe"] is None and by_t[2.0]["b"] is None
 
 
+def _members(con: duckdb.DuckDBPyConnection, args: str = "") -> dict[float, list[int]]:
+    """t -> the vehs of `platoon_members(args)` at t, in order."""
+    by_t: dict[float, list[int]] = {}
+    for r in rows_of(con, f"select t, veh from platoon_members({args}) order by t, veh"):
+        by_t.setdefault(r["t"], []).append(r["veh"])
+    return by_t
+
+
+def test_platoon_members_are_the_avs_platoons_counts(hand: HandLake) -> None:
+    # t = 1: the three-AV platoon above (AV 3 is 0.1 m outside it); t = 2: an HV has cut in
+    # between AVs 0 and 1, leaving AVs 1 and 2 linked behind it (gaps 5, 10, 13.4 and 13.6 m)
+    broken = [veh(0, "AV", 0, 500.0, 10.0), veh(4, "HV", 0, 490.0, 10.0)]
+    broken += [veh(1, "AV", 0, 475.0, 10.0), veh(2, "AV", 0, 456.6, 10.0)]
+    broken.append(veh(3, "AV", 0, 438.0, 10.0))
+    hand.episode("eval", "d1_av80", 0, {1.0: _chain(10.0, [13.4, 13.4, 13.6]), 2.0: broken})
+    with hand.connect() as con:
+        members = _members(con)
+        longer_headway = _members(con, "h_s := 1.1")
+        literal = _members(con, "net_of_min_gap := false")
+        counts = {r["t"]: r["n_av_in_platoons"] for r in rows_of(con, "select * from platoons()")}
+        (keys,) = rows_of(
+            con, "select distinct run, phase, scenario, episode from platoon_members()"
+        )
+        columns = con.sql("select * from platoon_members()").columns
+    assert members == {1.0: [0, 1, 2], 2.0: [1, 2]}
+    assert longer_headway[1.0] == [0, 1, 2, 3]
+    assert literal == {}
+    assert counts == {t: len(vehs) for t, vehs in members.items()}
+    assert keys == {"run": RUN, "phase": "eval", "scenario": "d1_av80", "episode": 0}
+    assert columns == ["run", "phase", "scenario", "episode", "t", "veh"]
+
+
+def test_platoon_members_of_a_closed_ring_are_every_av_of_the_lane(hand: HandLake) -> None:
+    states = [veh(i, "AV", 1, 40.0 * i, 35.0) for i in range(25)]
+    states.append(veh(25, "HV", 0, 0.0, 35.0))
+    hand.episode("baseline", "d1_av96", 0, {1.0: states})
+    with hand.connect() as con:
+        assert _members(con) == {1.0: list(range(25))}
+
+
 # ---------------------------------------------------------------------------------------------
 # hellinger
 
@@ -577,6 +617,68 @@ def test_spatial_org_gain_against_the_baseline_twin(hand: HandLake) -> None:
         assert (s["n_scenarios"], s["n_episodes"]) == (2, 2)
         assert s["gain_mean"] == pytest.approx(0.625, abs=TOL)
         assert s["gain_std"] == pytest.approx(math.sqrt(2 * 0.625**2), abs=TOL)
+
+
+# ---------------------------------------------------------------------------------------------
+# the tables computed when the catalog is built
+
+# relation -> (its table of baseline and eval rows, the computation from steps, sort keys)
+MATERIALISED = {
+    "hellinger": ("hellinger_defaults", "hellinger_from_steps()", "t"),
+    "edie_cells": ("edie_cells_defaults", "edie_cells_from_steps()", "section, t0_s, cls"),
+    "lane_change_freq": ("lane_change_freq_defaults", "lane_change_freq_from_steps()", "veh"),
+    "platoon_links": ("platoon_links_defaults", "platoon_links_from_steps()", "t"),
+    "dispersion": ("step_counts_defaults", "step_counts_from_steps()", "t"),
+}
+
+PHASES = ("baseline", "train", "eval")
+
+
+def _three_phases(hand: HandLake) -> None:
+    """A platoon and a mix of classes in every phase, each phase its own speeds."""
+    for phase, speed in zip(PHASES, (10.0, 11.0, 12.0), strict=True):
+        ts = [float(t) for t in range(1, 18)]
+        states = _organised(0.0) + [veh(4, "AV", 1, 300.0, speed, lane_change=1)]
+        steps = {t: [dict(s, speed_mps=speed) for s in states] for t in ts}
+        hand.episode(phase, "s", 0, steps, seed=1)
+
+
+def test_tables_hold_no_train_rows_and_train_rows_are_computed_from_steps(hand: HandLake) -> None:
+    _three_phases(hand)
+    with hand.connect() as con:
+        for relation, (table, from_steps, order) in MATERIALISED.items():
+            phases = rows_of(con, f"select distinct phase from {table} order by phase")
+            assert [r["phase"] for r in phases] == ["baseline", "eval"], table
+            columns = ", ".join(con.sql(f"select * from {relation}()").columns)
+            keys = f"run, phase, scenario, episode, {order}"
+            for phase in ("train", "eval"):
+                got = rows_of(
+                    con,
+                    f"select {columns} from {relation}() where phase = $phase order by {keys}",
+                    {"phase": phase},
+                )
+                want = rows_of(
+                    con,
+                    f"select {columns} from {from_steps} where phase = $phase order by {keys}",
+                    {"phase": phase},
+                )
+                assert got and got == want, (relation, phase)
+        platoons = rows_of(con, "select phase, sum(n_av) as n_av from platoons() group by phase")
+        assert {r["phase"]: r["n_av"] for r in platoons} == {p: 3 * 17 for p in PHASES}
+
+
+@pytest.mark.parametrize(
+    "relation", [*MATERIALISED, "platoons", "spatial_org", "equilibrium", "lane_change_summary"]
+)
+def test_an_eval_query_reads_the_tables_and_no_steps(hand: HandLake, relation: str) -> None:
+    # the branch that computes train rows from steps is dropped when the query is planned
+    _three_phases(hand)
+    with hand.connect() as con:
+        plan = con.sql(f"explain select * from {relation}() where phase = 'eval'").fetchall()
+        assert rows_of(con, f"select * from {relation}() where phase = 'eval'")
+    assert "READ_PARQUET" not in plan[0][1] or relation == "equilibrium"
+    if relation == "equilibrium":  # it reads the episodes records, one file per episode
+        assert "pos_m" not in plan[0][1] and "speed_mps" not in plan[0][1]
 
 
 # ---------------------------------------------------------------------------------------------
