@@ -27,19 +27,11 @@ import duckdb
 from lake.bench import figure, print_figures, record_figures
 from lake.catalog import query_sql_files, view_sql
 from lake.schema import lake_root
+from queries.relations import RELATIONS
 
-SUITE = (
-    "edie_cells",
-    "lane_change_freq",
-    "lane_change_summary",
-    "platoons",
-    "hellinger",
-    "spatial_org",
-    "spatial_org_gain",
-    "spatial_org_gain_summary",
-    "equilibrium",
-    "pareto",
-)
+# the paper's measurements; the building blocks they read (platoon links, dispersion) are paid
+# for inside them
+SUITE = tuple(name for name in RELATIONS if name not in ("platoon_links", "dispersion"))
 # the steps columns the suite reads (besides the partition keys)
 SCAN_COLUMNS = (
     "episode",
