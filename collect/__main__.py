@@ -8,10 +8,11 @@ import sys
 import time
 from pathlib import Path
 
+from collect.network import build_network
 from collect.profile import PHASES, ProfileError, load_profile, parse_scenario
 from collect.sweep import default_workers, plan, run_sweep
 from lake.catalog import build_catalog, query_sql_files
-from lake.schema import lake_root
+from lake.schema import NETWORK_FILE, lake_root
 from lake.writer import write_run
 
 
@@ -52,7 +53,8 @@ def run_command(args: argparse.Namespace) -> int:
         return _usage_error(f"--run {run!r}: must be a non-empty name without '/' or '='")
     lake = lake_root(args.lake)
     try:  # the run keeps the profile as loaded: --scenarios and --phases select parts of it
-        write_run(lake, run, profile.to_dict())
+        network, _ = build_network(profile.ring, profile.vehicles)
+        write_run(lake, run, profile.to_dict(), files={NETWORK_FILE: network})
     except ValueError as e:
         return _usage_error(str(e))
     profile = selected

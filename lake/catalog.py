@@ -20,7 +20,7 @@ from pathlib import Path
 import duckdb
 import pyarrow as pa
 
-from lake.schema import PARTITION_KEYS, SCHEMAS
+from lake.schema import NETWORK_FILE, PARTITION_KEYS, SCHEMAS
 
 CATALOG_NAME = "catalog.duckdb"
 _HIVE = (
@@ -91,15 +91,16 @@ def view_sql(lake: Path) -> list[str]:
     if any((lake / "runs").glob("run=*/run.json")):
         statements.append(
             "create or replace view runs as select run, code_version, "
-            "cast(created_at as timestamptz) as created_at, profile from read_json("
+            "cast(created_at as timestamptz) as created_at, profile, "
+            f"parse_dirpath(filename) || '/{NETWORK_FILE}' as network_file from read_json("
             f"'{runs}', columns = {{run: 'VARCHAR', code_version: 'VARCHAR', "
-            "created_at: 'VARCHAR', profile: 'JSON'}, hive_partitioning = false)"
+            "created_at: 'VARCHAR', profile: 'JSON'}, hive_partitioning = false, filename = true)"
         )
     else:
         statements.append(
             "create or replace view runs as select cast(null as VARCHAR) as run, "
             "cast(null as VARCHAR) as code_version, cast(null as timestamptz) as created_at, "
-            "cast(null as JSON) as profile where false"
+            "cast(null as JSON) as profile, cast(null as VARCHAR) as network_file where false"
         )
     return statements
 

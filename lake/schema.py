@@ -69,6 +69,7 @@ EPISODES = pa.schema(
 SCHEMAS = {"steps": STEPS, "vehicles": VEHICLES, "episodes": EPISODES}
 
 DEFAULT_LAKE = Path("data/lake")
+NETWORK_FILE = "ring.net.xml"  # the SUMO network a run drove on, beside its run.json
 
 
 def lake_root(path: str | os.PathLike | None = None) -> Path:

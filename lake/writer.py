@@ -208,12 +208,23 @@ def run_json_path(lake: Path, run: str) -> Path:
     return Path(lake) / "runs" / f"run={run}" / "run.json"
 
 
-def write_run(lake: Path, run: str, profile: dict[str, Any]) -> dict[str, Any]:
+def write_run(
+    lake: Path, run: str, profile: dict[str, Any], files: dict[str, Path] | None = None
+) -> dict[str, Any]:
     """Record the run (profile snapshot, code version, creation time), or return the existing one.
 
-    A run is resumable only with the profile it was started with; raises ValueError otherwise.
+    `files` are copied beside `run.json` under the given names (the network the run drives on),
+    each published by rename. A run is resumable only with the profile it was started with;
+    raises ValueError otherwise.
     """
     path = run_json_path(lake, run)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for name, source in (files or {}).items():
+        target = path.parent / name
+        if not target.exists():
+            temp = target.with_name(target.name + TEMP_SUFFIX)
+            temp.write_bytes(Path(source).read_bytes())
+            _publish(temp, target)
     profile = json.loads(json.dumps(profile))  # as it reads back: tuples become lists
     if path.exists():
         existing = json.loads(path.read_text())
@@ -229,7 +240,6 @@ def write_run(lake: Path, run: str, profile: dict[str, Any]) -> dict[str, Any]:
         "code_version": code_version(),
         "created_at": datetime.now(UTC).isoformat(timespec="seconds"),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
     temp = path.with_name(path.name + TEMP_SUFFIX)
     temp.write_text(json.dumps(record, indent=2, sort_keys=True))
     _publish(temp, path)

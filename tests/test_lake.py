@@ -16,6 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 from conftest import ROOT, run_cli
 
+from collect.network import build_network
 from collect.profile import load_profile
 from collect.scenario import eval_seed, train_seed
 from collect.sim import import_libsumo
@@ -34,6 +35,9 @@ def test_every_file_has_the_contract_schema(smoke_lake: Path) -> None:
         for f in files:
             assert pq.read_schema(f).equals(SCHEMAS[table]), f
     assert (smoke_lake / "runs" / "run=smoke" / "run.json").exists()
+    # the run keeps the network it drove on, for replays
+    network, _ = build_network(SMOKE.ring, SMOKE.vehicles)
+    assert (smoke_lake / "runs" / "run=smoke" / "ring.net.xml").read_bytes() == network.read_bytes()
 
 
 def test_rows_are_vehicles_times_steps(smoke_lake: Path) -> None:

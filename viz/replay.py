@@ -23,7 +23,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from viz.ring import Lane, lane_centre_lines, run_profile
+from viz.ring import Lane, lane_centre_lines, run_network
 from viz.sources import Missing, require
 
 TIMELINE = "sim_time"
@@ -359,7 +359,7 @@ def write_replay(con: duckdb.DuckDBPyConnection, key: EpisodeKey, out: Path) -> 
     """Write one episode's recording to `out` (complete, by rename) and say what it holds."""
     start = time.perf_counter()
     steps = episode_steps(con, key)
-    lanes = lane_centre_lines(run_profile(con, key.run))
+    lanes = lane_centre_lines(run_network(con, key.run))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(out.name + ".partial")

@@ -1,14 +1,14 @@
 """The ring's lane centre-lines, read from the SUMO network the run was simulated on.
 
-The network is rebuilt from the run's profile snapshot (`runs.profile`) with the collector's own
-builder, so the replay draws the lanes the vehicles drove on, not a circle assumed here. This
-is the one place viz uses `collect`: for geometry only, never for data.
+The collector keeps that network in the lake beside the run's record
+(`runs/run=<run>/ring.net.xml`, the `runs.network_file` column), so the replay draws the lanes
+the vehicles drove on, not a circle assumed here.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import duckdb
 import numpy as np
@@ -21,36 +21,29 @@ class Lane:
     points: np.ndarray  # (n, 2) closed polyline [m], SUMO network coordinates
 
 
-def run_profile(con: duckdb.DuckDBPyConnection, run: str) -> dict:
-    """The profile snapshot of `run` as a dict (from `runs/run=<run>/run.json`)."""
-    row = con.execute("select profile from runs where run = ?", [run]).fetchone()
-    if row is None:
-        runs = [r for (r,) in con.execute("select run from runs order by run").fetchall()]
-        raise LookupError(f"run {run!r} is not in the lake; runs: {', '.join(runs) or 'none'}")
-    profile = row[0]
-    return json.loads(profile) if isinstance(profile, str) else profile
+def run_network(con: duckdb.DuckDBPyConnection, run: str) -> Path:
+    """The SUMO network file `run` was simulated on."""
+    row = con.execute("select network_file from runs where run = ?", [run]).fetchone()
+    if row is None or row[0] is None or not Path(row[0]).exists():
+        raise LookupError(f"run {run!r} has no network file in the lake (runs/run={run}/)")
+    return Path(row[0])
 
 
-def lane_centre_lines(profile: dict) -> list[Lane]:
+def lane_centre_lines(net_file: Path) -> list[Lane]:
     """Each lane of the ring as one closed polyline, edges joined in driving order."""
-    # Imported here: building the network runs SUMO's netconvert, which only replays need.
-    import sumolib
+    import sumolib  # imported here: only replays read networks
 
-    from collect.network import build_network, edge_ids
-    from collect.profile import Ring, Vehicles
-
-    ring = Ring(**profile["ring"])
-    vehicles = Vehicles(
-        **{k: tuple(v) if isinstance(v, list) else v for k, v in profile["vehicles"].items()}
-    )
-    net_file, _ = build_network(ring, vehicles)
     net = sumolib.net.readNet(str(net_file))
+    edges = [min(net.getEdges(), key=lambda e: e.getID())]
+    while len(edges) < len(net.getEdges()):  # follow the ring: each edge has one successor
+        (following,) = edges[-1].getToNode().getOutgoing()
+        edges.append(following)
     lanes = []
-    for index in range(ring.lanes):
+    for index in range(edges[0].getLaneNumber()):
         points: list[tuple[float, float]] = []
         width = 0.0
-        for edge in edge_ids(ring):
-            lane = net.getEdge(edge).getLane(index)
+        for edge in edges:
+            lane = edge.getLane(index)
             width = lane.getWidth()
             shape = lane.getShape()
             # consecutive edges share their junction point: keep it once
