@@ -37,7 +37,9 @@ def test_every_file_has_the_contract_schema(smoke_lake: Path) -> None:
     assert (smoke_lake / "runs" / "run=smoke" / "run.json").exists()
     # the run keeps the network it drove on, for replays
     network, _ = build_network(SMOKE.ring, SMOKE.vehicles)
-    assert (smoke_lake / "runs" / "run=smoke" / "ring.net.xml").read_bytes() == network.read_bytes()
+    kept = (smoke_lake / "runs" / "run=smoke" / "ring.net.xml").read_text()
+    # the same network, but for netconvert's header comment (when and where it was generated)
+    assert kept[kept.index("<net ") :] == network.read_text()[network.read_text().index("<net ") :]
 
 
 def test_rows_are_vehicles_times_steps(smoke_lake: Path) -> None:
