@@ -88,8 +88,15 @@ def run_command(args: argparse.Namespace) -> int:
     return 1 if summary.failures else 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line, like every other bad input."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"error: {message} (see {self.prog} --help)\n")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m collect", description="ringlake collection")
+    parser = _Parser(prog="python -m collect", description="ringlake collection")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a profile's simulations into the lake")
     run.add_argument("--profile", default="demo", help="smoke, demo, paper or a TOML file")
@@ -98,8 +105,39 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--scenarios", help="comma-separated subset, e.g. d40_av50,d70_av75")
     run.add_argument("--phases", help=f"comma-separated subset of {', '.join(PHASES)}")
     run.add_argument("--workers", type=int, help="parallel processes (default: number of cores)")
+    replay = sub.add_parser("replay", help="re-simulate one committed episode from the lake")
+    replay.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
+    replay.add_argument("--run", required=True)
+    replay.add_argument("--phase", required=True, choices=("baseline", "eval"))
+    replay.add_argument("--scenario", required=True)
+    replay.add_argument("--episode", required=True, type=int)
+    replay.add_argument("--verify", action="store_true", help="exit 1 unless the hashes match")
     args = parser.parse_args(argv)
+    if args.command == "replay":
+        return replay_command(args)
     return run_command(args)
+
+
+def replay_command(args: argparse.Namespace) -> int:
+    from collect.verify import VerifyError, replay_episode  # torch only when replaying
+
+    lake = lake_root(args.lake)
+    try:
+        verdict = replay_episode(lake, args.run, args.phase, args.scenario, args.episode)
+    except (VerifyError, ProfileError) as e:
+        return _usage_error(str(e))
+    what = f"{args.run} {args.phase} {args.scenario} episode {args.episode}"
+    if verdict.ok:
+        print(
+            f"{what}: replayed {verdict.rows:,} rows, steps hash matches ({verdict.replayed[:16]})"
+        )
+        return 0
+    print(
+        f"{what}: replayed {verdict.rows:,} rows, steps hash differs: recorded "
+        f"{verdict.recorded[:16]}, replayed {verdict.replayed[:16]}",
+        file=sys.stderr,
+    )
+    return 1 if args.verify else 0
 
 
 if __name__ == "__main__":

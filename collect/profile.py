@@ -283,3 +283,10 @@ def load_profile(spec: str | Path) -> Profile:
     except ProfileError as e:
         raise ProfileError(f"profile {path.name}: {e}") from None
     return profile
+
+
+def profile_from_dict(data: dict[str, Any]) -> Profile:
+    """A profile from its snapshot (`Profile.to_dict()`, as a run's run.json keeps it)."""
+    profile = _build(Profile, data)
+    _check_profile(profile)
+    return profile

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 from conftest import run_cli
 
@@ -117,3 +119,25 @@ def test_a_resumed_training_continues_from_its_checkpoint(tmp_path: Path) -> Non
     assert after[2] != before[2] and after[3] != before[3]  # what it does not is redone
     assert [trained for trained, _ in checkpoints(lake, "resume", "d25_av50")] == [2, 4]
     assert check_lake(lake, hashes=True).ok
+
+
+def test_replay_verifies_committed_episodes_from_the_lake(smoke_lake: Path, tmp_path: Path) -> None:
+    for phase in ("baseline", "eval"):
+        out = run_cli(
+            "collect", "replay", "--lake", str(smoke_lake), "--run", "smoke", "--phase", phase,
+            "--scenario", "d70_av75", "--episode", "1", "--verify",
+        )  # fmt: skip
+        assert "steps hash matches" in out.stdout
+    # a record whose hash does not match what its seed and profile produce is caught
+    lake = tmp_path / "lake"
+    shutil.copytree(smoke_lake, lake)
+    record = lake / "episodes/run=smoke/phase=baseline/scenario=d25_av50/episode-00000.parquet"
+    table = pq.read_table(record)
+    column = table.schema.get_field_index("steps_sha256")
+    pq.write_table(table.set_column(column, "steps_sha256", pa.array(["0" * 64])), record)
+    args = ["--run", "smoke", "--phase", "baseline", "--scenario", "d25_av50", "--episode", "0"]
+    result = run_cli("collect", "replay", "--lake", str(lake), *args, "--verify", check=False)
+    assert result.returncode == 1 and "differs" in result.stderr
+    bad = run_cli("collect", "replay", "--lake", str(lake), *args[:4], "--phase", "train",
+                  "--scenario", "d25_av50", "--episode", "0", check=False)  # fmt: skip
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1

@@ -1,0 +1,66 @@
+"""Re-simulate one committed episode from the lake's own records and compare its steps hash.
+
+Everything an episode depends on is in the lake: the run's profile snapshot (`run.json`), the
+episode's seed (its `episodes` record) and, for evaluation, the checkpoint it names. Baseline
+and evaluation episodes replay exactly; a training episode would also need the replay buffer
+and the network as they were when it began, which are not kept, so it is refused.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import torch
+
+from collect.dqn import DqnController, Learner
+from collect.profile import profile_from_dict
+from collect.scenario import draw_vehicles
+from collect.sim import run_episode
+from collect.train import load_checkpoint, network_seed
+from lake.schema import episode_file
+from lake.writer import StepsHasher, run_json_path
+
+
+class VerifyError(ValueError):
+    """An episode that cannot be replayed (not committed, or a training episode)."""
+
+
+@dataclass(frozen=True)
+class Verdict:
+    recorded: str
+    replayed: str
+    rows: int
+
+    @property
+    def ok(self) -> bool:
+        return self.recorded == self.replayed
+
+
+def replay_episode(lake: Path, run: str, phase: str, scenario: str, episode: int) -> Verdict:
+    record_path = episode_file(lake, "episodes", run, phase, scenario, episode)
+    if not record_path.exists():
+        raise VerifyError(f"{phase} {scenario} episode {episode} of run {run!r}: not committed")
+    if phase == "train":
+        raise VerifyError(
+            "training episodes cannot be replayed: the buffer they learned from is not kept"
+        )
+    record = pq.read_table(record_path).to_pylist()[0]
+    profile = profile_from_dict(json.loads(run_json_path(lake, run).read_text())["profile"])
+    seed = record["seed"]
+    draws = draw_vehicles(profile, scenario, seed)
+    controller = None
+    if phase == "eval":
+        torch.set_num_threads(profile.dqn.torch_threads)
+        learner = Learner(profile.dqn, network_seed(profile, scenario))
+        load_checkpoint(Path(lake) / record["checkpoint"], learner)
+        controller = DqnController(
+            learner, draws.cls, profile.ring.lanes, profile.ring.length_m, 0.0,
+            np.random.default_rng(seed), store=False, update=False,
+        )  # fmt: skip
+    hasher = StepsHasher()
+    stats, _ = run_episode(profile, draws, seed, episode, hasher.update, controller=controller)
+    return Verdict(record["steps_sha256"], hasher.hexdigest(), stats.rows)
