@@ -25,7 +25,7 @@ from collect.episode import collect_episode
 from collect.network import build_network, sumo_binary
 from collect.profile import Profile, load_profile
 from collect.scenario import HV, draw_vehicles, eval_seed, train_seed
-from collect.sim import run_episode
+from collect.sim import departure, ring_routes, run_episode, vehicle_id
 from collect.train import network_seed
 from lake.bench import figure, print_figures, record_figures
 from lake.schema import episode_file
@@ -38,13 +38,9 @@ REPEATS = 3
 def _routes_xml(profile: Profile, seed: int) -> str:
     """The episode's vehicles for the sumo binary: one type per vehicle carries its max speed."""
     draws = draw_vehicles(profile, SCENARIO, seed)
-    ring = profile.ring
-    section_m = ring.length_m / ring.sections
-    laps = int(30 * profile.sim.sim_s / ring.length_m) + 2
     lines = ["<routes>"]
-    for k in range(ring.sections):
-        edges = " ".join(f"s{(k + j) % ring.sections}" for j in range(ring.sections * laps))
-        lines.append(f'  <route id="ring{k}" edges="{edges}"/>')
+    for route, edges in ring_routes(profile).items():
+        lines.append(f'  <route id="{route}" edges="{" ".join(edges)}"/>')
     for i in range(draws.n):
         tau = (
             profile.vehicles.tau_hv_s if draws.cls[i] == HV else profile.vehicles.tau_av_no_leader_s
@@ -57,11 +53,10 @@ def _routes_xml(profile: Profile, seed: int) -> str:
             f'maxSpeed="{draws.max_speed_mps[i]:.6f}"/>'
         )
     for i in range(draws.n):
-        section = int(draws.depart_pos_m[i] // section_m)
+        route, depart_pos = departure(profile, draws, i)
         lines.append(
-            f'  <vehicle id="v{i:04d}" type="t{i}" route="ring{section}" depart="0" '
-            f'departLane="{int(draws.depart_lane[i])}" '
-            f'departPos="{draws.depart_pos_m[i] - section * section_m:.6f}" departSpeed="0"/>'
+            f'  <vehicle id="{vehicle_id(i)}" type="t{i}" route="{route}" depart="0" '
+            f'departLane="{int(draws.depart_lane[i])}" departPos="{depart_pos}" departSpeed="0"/>'
         )
     lines.append("</routes>")
     return "\n".join(lines) + "\n"

@@ -201,28 +201,45 @@ def sumo_args(profile: Profile, seed: int, extra: tuple[str, ...] = ()) -> list[
     ]  # fmt: skip
 
 
-def add_vehicles(profile: Profile, draws: Draws, traci) -> list[str]:
-    """Add the routes and the episode's vehicles (departing at t = 0) through a TraCI-like API."""
+def ring_routes(profile: Profile) -> dict[str, list[str]]:
+    """One route per starting section, laps enough that no vehicle reaches its end."""
     ring = profile.ring
     edges = edge_ids(ring)
     top_speed = max(profile.vehicles.av_max_speed_mps[1], profile.vehicles.hv_max_speed_mps[1])
-    laps = math.ceil(top_speed * profile.sim.sim_s / ring.length_m) + 2
-    for k in range(ring.sections):
-        traci.route.add(
-            f"ring{k}", [edges[(k + j) % ring.sections] for j in range(ring.sections * laps)]
-        )
-    section_m = ring.length_m / ring.sections
+    longest_s = max(profile.episode_s("train"), profile.episode_s("eval"))
+    laps = math.ceil(top_speed * longest_s / ring.length_m) + 2
+    return {
+        f"ring{k}": [edges[(k + j) % ring.sections] for j in range(ring.sections * laps)]
+        for k in range(ring.sections)
+    }
+
+
+def departure(profile: Profile, draws: Draws, i: int) -> tuple[str, str]:
+    """(route id, position on its first edge) of vehicle `i`'s departure."""
+    section_m = profile.ring.length_m / profile.ring.sections
+    section = int(draws.depart_pos_m[i] // section_m)
+    return f"ring{section}", f"{draws.depart_pos_m[i] - section * section_m:.6f}"
+
+
+def vehicle_id(i: int) -> str:
+    return f"v{i:04d}"
+
+
+def add_vehicles(profile: Profile, draws: Draws, traci) -> list[str]:
+    """Add the routes and the episode's vehicles (departing at t = 0) through a TraCI-like API."""
+    for route, edges in ring_routes(profile).items():
+        traci.route.add(route, edges)
     ids = []
     for i in range(draws.n):
-        vid = f"v{i:04d}"
-        section = int(draws.depart_pos_m[i] // section_m)
+        vid = vehicle_id(i)
+        route, depart_pos = departure(profile, draws, i)
         traci.vehicle.add(
             vid,
-            f"ring{section}",
+            route,
             typeID=CLASSES[draws.cls[i]],
             depart="0",
             departLane=str(int(draws.depart_lane[i])),
-            departPos=f"{draws.depart_pos_m[i] - section * section_m:.6f}",
+            departPos=depart_pos,
             departSpeed="0",
         )
         traci.vehicle.setMaxSpeed(vid, float(draws.max_speed_mps[i]))

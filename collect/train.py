@@ -158,6 +158,24 @@ def final_checkpoint(profile: Profile, lake: Path, run: str, scenario: str) -> P
     return saved[-1][1]
 
 
+def greedy_controller(
+    profile: Profile, scenario: str, checkpoint: Path, seed: int
+) -> Callable[[Draws], DqnController]:
+    """The evaluation controller of an episode: the checkpoint's network, greedy, not learning."""
+    torch.set_num_threads(profile.dqn.torch_threads)
+    learner = Learner(profile.dqn, network_seed(profile, scenario))
+    load_checkpoint(checkpoint, learner)
+    rng = np.random.default_rng(seed)
+
+    def make(draws: Draws) -> DqnController:
+        return DqnController(
+            learner, draws.cls, profile.ring.lanes, profile.ring.length_m, 0.0, rng,
+            store=False, update=False,
+        )  # fmt: skip
+
+    return make
+
+
 def evaluate_episode(
     profile: Profile,
     lake: Path,
@@ -169,23 +187,11 @@ def evaluate_episode(
     """One greedy evaluation episode with the final checkpoint; None if already committed."""
     if is_committed(lake, run, "eval", scenario, episode):
         return None
-    cfg = profile.dqn
-    torch.set_num_threads(cfg.torch_threads)
     path = final_checkpoint(profile, lake, run, scenario)
-    learner = Learner(cfg, network_seed(profile, scenario))
-    load_checkpoint(path, learner)
     seed = eval_seed(profile, episode)
-    rng = np.random.default_rng(seed)
-
-    def make(draws: Draws) -> DqnController:
-        return DqnController(
-            learner, draws.cls, profile.ring.lanes, profile.ring.length_m, 0.0, rng,
-            store=False, update=False,
-        )  # fmt: skip
-
     name = path.relative_to(lake).as_posix()
     return collect_episode(
         profile, lake, run, "eval", scenario, episode, seed,
-        controller=make, progress=progress,
+        controller=greedy_controller(profile, scenario, path, seed), progress=progress,
         finish=lambda c: _learning_columns(c, None) | {"checkpoint": name},
     )  # fmt: skip

@@ -12,15 +12,12 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pyarrow.parquet as pq
-import torch
 
-from collect.dqn import DqnController, Learner
 from collect.profile import profile_from_dict
 from collect.scenario import draw_vehicles
 from collect.sim import run_episode
-from collect.train import load_checkpoint, network_seed
+from collect.train import greedy_controller
 from lake.schema import episode_file
 from lake.writer import StepsHasher, run_json_path
 
@@ -54,13 +51,8 @@ def replay_episode(lake: Path, run: str, phase: str, scenario: str, episode: int
     draws = draw_vehicles(profile, scenario, seed)
     controller = None
     if phase == "eval":
-        torch.set_num_threads(profile.dqn.torch_threads)
-        learner = Learner(profile.dqn, network_seed(profile, scenario))
-        load_checkpoint(Path(lake) / record["checkpoint"], learner)
-        controller = DqnController(
-            learner, draws.cls, profile.ring.lanes, profile.ring.length_m, 0.0,
-            np.random.default_rng(seed), store=False, update=False,
-        )  # fmt: skip
+        make = greedy_controller(profile, scenario, Path(lake) / record["checkpoint"], seed)
+        controller = make(draws)
     hasher = StepsHasher()
     stats, _ = run_episode(profile, draws, seed, episode, hasher.update, controller=controller)
     return Verdict(record["steps_sha256"], hasher.hexdigest(), stats.rows)
