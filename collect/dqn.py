@@ -19,11 +19,10 @@ from torch import nn
 
 from collect.profile import Dqn
 from collect.scenario import AV
-from collect.sim import ACTION_LEFT, ACTION_RIGHT, StepState
+from collect.sim import N_ACTIONS, StepState
 
 OWN_FEATURES = 4  # x, y, u, l of the AV itself
 NEIGHBOUR_FEATURES = 5  # x, y, u, l, c of each vehicle within the sensing radius
-N_ACTIONS = 3  # keep, left, right
 
 
 def neighbour_slots(state_size: int) -> int:
@@ -88,14 +87,6 @@ def build_states(
     out[:, :OWN_FEATURES] = own
     out[:, OWN_FEATURES : OWN_FEATURES + k * NEIGHBOUR_FEATURES] = feats.reshape(m, -1)
     return out
-
-
-def action_mask(lane: np.ndarray, lanes: int) -> np.ndarray:
-    """Which actions are possible, bool [n, 3]: no left from the leftmost, no right from lane 0."""
-    mask = np.ones((len(lane), N_ACTIONS), dtype=bool)
-    mask[:, ACTION_LEFT] = lane < lanes - 1
-    mask[:, ACTION_RIGHT] = lane > 0
-    return mask
 
 
 class QNetwork(nn.Module):
@@ -190,9 +181,10 @@ def epsilon(episode: int, start: float, end: float, decay: float) -> float:
     return end + (start - end) * math.exp(-episode / decay)
 
 
-def learning_rate(episode: int, initial: float, decay: float) -> float:
-    """Adam's learning rate in `episode`: initial · decay^episode (exponential decay)."""
-    return initial * decay**episode
+def learning_rate(episode: int, initial: float, decay: float, every: int = 1) -> float:
+    """Adam's learning rate in `episode`: initial · decay^(episode // every), an exponential
+    decay applied once every `every` episodes."""
+    return initial * decay ** (episode // every)
 
 
 def td_update(
@@ -235,10 +227,14 @@ def reward(speed_mps: np.ndarray, lane_change: np.ndarray, cfg: Dqn) -> np.ndarr
 def observe(
     s: StepState, agents: np.ndarray, cfg: Dqn, lanes: int, ring_m: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """What the AVs see at a step: (states float32, possible actions bool, rewards float64)."""
+    """What the AVs see at a step: (states float32, possible actions bool, rewards float64).
+    The possible actions are the simulation's (`RingSim.possible_actions`)."""
+    if s.possible is None:
+        raise ValueError(
+            f"the state at t = {s.t:g} s carries no possible actions: the AVs do not act"
+        )
     states = build_states(s, agents, cfg, lanes, ring_m)
-    mask = action_mask(s.lane[agents], lanes)
-    return states, mask, reward(s.speed_mps[agents], s.lane_change[agents], cfg)
+    return states, s.possible, reward(s.speed_mps[agents], s.lane_change[agents], cfg)
 
 
 @dataclass

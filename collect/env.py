@@ -40,12 +40,12 @@ import pyarrow.parquet as pq
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from collect.dqn import N_ACTIONS, observe, random_valid, reward_parts
+from collect.dqn import observe, random_valid, reward_parts
 from collect.network import write_network
 from collect.profile import Profile, check_name, load_profile, parse_scenario, vehicle_counts
 from collect.scenario import AV
 from collect.seeds import eval_seed, train_seed
-from collect.sim import ACTION_KEEP, RingSim, StepState
+from collect.sim import ACTION_KEEP, N_ACTIONS, RingSim, StepState
 from collect.steps import StepRows, vehicles_table
 from collect.train import _record, per_vehicle, play_evaluation
 from lake.schema import NETWORK_FILE
@@ -131,7 +131,7 @@ class RingEnv(ParallelEnv):
         self._observation_space = spaces.Box(-np.inf, np.inf, (profile.dqn.state_size,), np.float32)
         self._action_space = spaces.Discrete(N_ACTIONS)
         self.state_space = spaces.Box(-1.0, np.inf, (STATE_FEATURES * n,), np.float32)
-        self.sim = RingSim(profile, scenario, profile.episode_s(phase))
+        self.sim = RingSim(profile, scenario, profile.episode_s(phase), controlled=True)
         self.episode = -1  # the current episode's number (its lake episode when recording)
         self.episode_seed: int | None = None  # the current episode's seed
         self._obs: Observation | None = None

@@ -80,15 +80,17 @@ class Dqn:
     w_lane_change: float = field(default=1.0, metadata=_range(0.0, 1000.0))
     gamma: float = field(default=0.99, metadata=_range(0.0, 1.0, hi_open=True))
     batch_size: int = field(default=64, metadata=_range(1, 65_536))
-    buffer_size: int = field(default=100_000, metadata=_range(1, 10_000_000))
+    buffer_size: int = field(default=1_000_000, metadata=_range(1, 10_000_000))
     target_sync_updates: int = field(default=500, metadata=_range(1, 10_000_000))
     train_every_steps: int = field(default=1, metadata=_range(1, 10_000))
     learning_rate: float = field(default=1e-3, metadata=_range(0.0, 1.0, lo_open=True))
     lr_decay: float = field(default=0.99, metadata=_range(0.0, 1.0, lo_open=True))
+    lr_decay_every_episodes: int = field(default=20, metadata=_range(1, 999_999))
     epsilon_start: float = field(default=1.0, metadata=_range(0.0, 1.0))
     epsilon_end: float = field(default=0.01, metadata=_range(0.0, 1.0))
     epsilon_decay_episodes: float = field(default=300.0, metadata=_range(0.0, 1e9, lo_open=True))
     lane_change_mode: int = field(default=768, metadata=_range(0, 4095))
+    mask_unsafe_changes: bool = True
     torch_threads: int = field(default=1, metadata=_range(1, 256))
 
 
@@ -97,6 +99,16 @@ class Train:
     episodes: int = field(default=2000, metadata=_range(1, 999_999))
     warmup_episodes: int = field(default=30, metadata=_range(0, 999_999))
     sim_s: float = field(default=1200.0, metadata=_range(1.0, 100_000.0))
+
+
+@dataclass(frozen=True)
+class Idm:
+    """Single-class rings (all HV `_av0`, all AV `_av100`) run as baseline episodes beside the
+    profile's scenarios: the simulated speed-density points against which `queries summary`
+    checks the game's IDM nominal speeds (in the same run)."""
+
+    scenarios: tuple[str, ...] = field(default=(), metadata={"may_be_empty": True})
+    episodes: int = field(default=1, metadata=_range(1, 100_000))
 
 
 @dataclass(frozen=True)
@@ -118,6 +130,7 @@ class Profile:
     eval: Eval = Eval()
     train: Train = Train()
     dqn: Dqn = Dqn()
+    idm: Idm = Idm()
     lake: Lake = Lake()
 
     def n_steps(self, phase: str = "eval") -> int:
@@ -195,7 +208,7 @@ def _convert(value: Any, f: dataclasses.Field, tp: Any, key: str) -> Any:
                 raise ProfileError(f"{key} = {value!r}: must be [low, high] with low < high")
         else:
             items = tuple(_convert_scalar(v, args[0], key) for v in value)
-            if not items:
+            if not items and not meta.get("may_be_empty"):
                 raise ProfileError(f"{key} = []: must not be empty")
         for item in items:
             _check_range(item, meta, key)
@@ -282,8 +295,15 @@ def _check_profile(p: Profile) -> None:
             f"sim.insertion_slot_m = {p.sim.insertion_slot_m}: must be at least vehicle length + "
             f"min gap + 0.5 m = {need}"
         )
+    for name in p.idm.scenarios:
+        if parse_scenario(name)[1] not in (0, 100):
+            raise ProfileError(f"idm.scenarios: {name!r} must be single-class (_av0 or _av100)")
+        if name in p.scenarios:
+            raise ProfileError(f"idm.scenarios: {name!r} is already one of scenarios")
+    if len(set(p.idm.scenarios)) != len(p.idm.scenarios):
+        raise ProfileError(f"idm.scenarios = {list(p.idm.scenarios)}: must not repeat a scenario")
     slots = int(p.ring.length_m // p.sim.insertion_slot_m) * p.ring.lanes
-    for name in p.scenarios:
+    for name in (*p.scenarios, *p.idm.scenarios):
         density, share = parse_scenario(name)
         n, _ = vehicle_counts(density, share, p.ring.lanes, p.ring.length_m)
         if n > slots:

@@ -25,6 +25,7 @@ from collect.scenario import AV, Draws, draw_vehicles
 from lake.schema import CLASSES
 
 ACTION_KEEP, ACTION_LEFT, ACTION_RIGHT = 0, 1, 2
+N_ACTIONS = 3  # keep, left, right
 NO_ACTION = -1  # the action of a vehicle that makes no decision (HVs, AVs before control)
 
 
@@ -48,6 +49,17 @@ class StepState:
     gap_m: np.ndarray  # bumper-to-bumper, NaN without leader
     tau_s: np.ndarray  # desired headway set this step (in force for the next step)
     lane_change: np.ndarray  # int8: +1 left, -1 right, 0 none, completed in the step just done
+    # bool [len(agents), 3]: the AVs' possible actions (`possible_actions`), None where the AVs
+    # do not act (before the loading period ends, or in a run without control)
+    possible: np.ndarray | None = None
+
+
+def action_mask(lane: np.ndarray, lanes: int) -> np.ndarray:
+    """Which actions the lanes allow, bool [n, 3]: no left from the leftmost, no right from 0."""
+    mask = np.ones((len(lane), N_ACTIONS), dtype=bool)
+    mask[:, ACTION_LEFT] = lane < lanes - 1
+    mask[:, ACTION_RIGHT] = lane > 0
+    return mask
 
 
 def ring_leaders(
@@ -169,10 +181,14 @@ class RingSim:
     `reset(seed)` draws the vehicles, starts SUMO and steps until every vehicle is on the road;
     `step(action)` requests the AVs' lane changes (`action` per vehicle, NO_ACTION where none,
     or None before control starts) and advances one step. Both return the ring's `StepState`.
+    With `controlled`, the AVs act from `sim.loading_s` on, and each state from then carries
+    their possible actions (`possible_actions`).
     """
 
-    def __init__(self, profile: Profile, scenario: str, sim_s: float) -> None:
-        self.profile, self.scenario = profile, scenario
+    def __init__(
+        self, profile: Profile, scenario: str, sim_s: float, controlled: bool = False
+    ) -> None:
+        self.profile, self.scenario, self.controlled = profile, scenario, controlled
         self.n_steps = round(sim_s / profile.sim.step_s)
         self.k = 0  # steps done
         self.draws: Draws | None = None
@@ -202,6 +218,7 @@ class RingSim:
         self._get_lane, self._get_distance = native.vehicle_getLaneIndex, native.vehicle_getDistance
         self._set_tau, self._change_lane = native.vehicle_setTau, native.vehicle_changeLane
         self._set_mode = native.vehicle_setLaneChangeMode
+        self._could_change = libsumo.vehicle.couldChangeLane
         self._tau = np.full(draws.n, np.nan)
         self._lane = draws.depart_lane.copy()
         self._controlling = False
@@ -270,7 +287,23 @@ class RingSim:
             lane_change=(lane - self._lane).astype(np.int8),
         )
         self._lane = lane
+        if self.controlled and t >= self.profile.sim.loading_s:
+            state.possible = self.possible_actions(lane)
         return state
+
+    def possible_actions(self, lane: np.ndarray) -> np.ndarray:
+        """The AVs' possible actions now, bool [len(agents), 3]. Keep always; left and right
+        where the lane exists and, with `dqn.mask_unsafe_changes`, where SUMO would carry the
+        change out in the coming step (`vehicle.couldChangeLane`: no other vehicle's gap
+        violated), so that a chosen change happens and pays its penalty, and a refused request
+        is never an action."""
+        mask = action_mask(lane[self.agents], self.profile.ring.lanes)
+        if self.profile.dqn.mask_unsafe_changes:
+            ids, could = self.ids, self._could_change
+            for column, direction in ((ACTION_LEFT, 1), (ACTION_RIGHT, -1)):
+                rows = np.flatnonzero(mask[:, column])
+                mask[rows, column] = [could(ids[self.agents[k]], direction) for k in rows]
+        return mask
 
     def close(self) -> None:
         if self._sumo is not None:

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from collect.scenario import Draws
-from collect.sim import StepState
+from collect.scenario import AV, Draws
+from collect.sim import ACTION_LEFT, ACTION_RIGHT, StepState
 from lake.schema import CLASSES, STEPS, VEHICLES
 
 
@@ -35,9 +35,12 @@ class StepRows:
         self.tau = np.empty(rows, np.float32)
         self.lane_change = np.empty(rows, np.int8)
         self.action = np.empty(rows, np.int8)
+        self.could_left = np.zeros(rows, bool)
+        self.could_right = np.zeros(rows, bool)
         self.reward = np.empty(rows, np.float32)
         self._veh = np.tile(np.arange(n_vehicles, dtype=np.int32), steps)
         self._cls = np.tile(cls, steps)
+        self._agents = np.flatnonzero(cls == AV)  # the rows of `possible`
         self._dictionary = pa.array(CLASSES)
         self.used = 0
         self.lane_changes = 0  # completed in the rows appended so far
@@ -47,6 +50,8 @@ class StepRows:
         return self.used == self.steps
 
     def append(self, s: StepState, action: np.ndarray | None, reward: np.ndarray | None) -> None:
+        """One step's rows; `action` and `reward` per vehicle where the AVs act (their possible
+        actions are `s.possible`), None where no policy acts."""
         a, b = self.used * self.n, (self.used + 1) * self.n
         self.t[a:b] = s.t
         self.lane[a:b] = s.lane
@@ -60,6 +65,10 @@ class StepRows:
         self.lane_change[a:b] = s.lane_change
         self.action[a:b] = -1 if action is None else action
         self.reward[a:b] = np.nan if reward is None else reward
+        self.could_left[a:b] = self.could_right[a:b] = False
+        if action is not None:
+            self.could_left[a + self._agents] = s.possible[:, ACTION_LEFT]
+            self.could_right[a + self._agents] = s.possible[:, ACTION_RIGHT]
         self.used += 1
         self.lane_changes += int(np.count_nonzero(s.lane_change))
 
@@ -84,6 +93,12 @@ class StepRows:
             pa.array(self.tau[:rows]),
             pa.array(self.lane_change[:rows]),
             pa.array(action, mask=no_action) if not no_action.all() else pa.nulls(rows, pa.int8()),
+            *(
+                pa.array(could[:rows], mask=no_action)
+                if not no_action.all()
+                else pa.nulls(rows, pa.bool_())
+                for could in (self.could_left, self.could_right)
+            ),
             pa.array(reward, mask=np.isnan(reward))
             if not no_action.all()
             else pa.nulls(rows, pa.float32()),

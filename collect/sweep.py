@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
-from collect.profile import Profile
+from collect.profile import Profile, parse_scenario, vehicle_counts
 from collect.train import COMPARATORS, evaluation_episode, train_scenario
 
 if TYPE_CHECKING:
@@ -36,11 +36,12 @@ class Job:
 
 
 def plan(profile: Profile, scenarios: tuple[str, ...], phases: tuple[str, ...]) -> list[Job]:
-    """Training jobs first (the longest), then evaluation (after its training), baseline and the
-    comparators."""
+    """Training jobs first, the most vehicles first (the longest: so that the last to finish are
+    short), then evaluation (after its training), baseline and the comparators, then the
+    baseline episodes of the single-class `idm` rings."""
     jobs: list[Job] = []
     evaluations = range(profile.eval.episodes)
-    for scenario in scenarios:
+    for scenario in sorted(scenarios, key=lambda s: _vehicles(profile, s), reverse=True):
         if "train" in phases:
             jobs.append(Job("train", scenario, tuple(range(profile.train.episodes))))
     for scenario in scenarios:
@@ -50,7 +51,15 @@ def plan(profile: Profile, scenarios: tuple[str, ...], phases: tuple[str, ...]) 
         for phase in ("baseline", *COMPARATORS):
             if phase in phases:
                 jobs += [Job(phase, scenario, (e,)) for e in evaluations]
+    if "baseline" in phases:
+        for scenario in profile.idm.scenarios:
+            jobs += [Job("baseline", scenario, (e,)) for e in range(profile.idm.episodes)]
     return jobs
+
+
+def _vehicles(profile: Profile, scenario: str) -> tuple[int, int]:
+    """(vehicles, AVs) of a scenario on the profile's ring."""
+    return vehicle_counts(*parse_scenario(scenario), profile.ring.lanes, profile.ring.length_m)
 
 
 @dataclass

@@ -92,13 +92,13 @@ def train_scenario(
         warm = e < profile.train.warmup_episodes
         decay = cfg.epsilon_decay_episodes
         eps = 1.0 if warm else epsilon(e, cfg.epsilon_start, cfg.epsilon_end, decay)
-        lr = learning_rate(e, cfg.learning_rate, cfg.lr_decay)
+        lr = learning_rate(e, cfg.learning_rate, cfg.lr_decay, cfg.lr_decay_every_episodes)
         learner.set_learning_rate(lr)
         # seeding: SUMO and the vehicle draws from the seed in reset, all else from rng
         seed = train_seed(profile, e)
         rng = seed_episode(seed)
         wall0 = time.perf_counter()
-        sim = RingSim(profile, scenario, profile.train.sim_s)
+        sim = RingSim(profile, scenario, profile.train.sim_s, controlled=True)
         writer = EpisodeWriter(lake, run, "train", scenario, e, profile.lake.compression_level)
         with sim, writer:
             state = sim.reset(seed)
@@ -197,7 +197,7 @@ def resimulate_training_episode(
     transitions in `buffer` if given; (steps hash re-simulated, steps hash recorded)."""
     cfg, ring = profile.dqn, profile.ring
     seed = train_seed(profile, episode)
-    sim = RingSim(profile, scenario, profile.train.sim_s)
+    sim = RingSim(profile, scenario, profile.train.sim_s, controlled=True)
     hasher = StepsHasher()
     with sim:
         state = sim.reset(seed)
@@ -316,7 +316,7 @@ def play_evaluation(
     cfg, ring = profile.dqn, profile.ring
     torch.set_num_threads(cfg.torch_threads)
     rng = seed_episode(seed)
-    sim = RingSim(profile, scenario, profile.sim.sim_s)
+    sim = RingSim(profile, scenario, profile.sim.sim_s, controlled=policy is not None)
     with sim:
         state = sim.reset(seed)
         agents, n_veh = sim.agents, sim.draws.n

@@ -24,7 +24,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import duckdb
-import pyarrow as pa
 
 from lake import delta
 from lake.layout import (
@@ -38,7 +37,7 @@ from lake.layout import (
     run_json_glob,
 )
 from lake.publish import publish
-from lake.schema import SCHEMAS
+from lake.schema import SCHEMAS, duckdb_type
 
 CATALOG_NAME = catalog_path(Path(".")).name
 _HIVE = (
@@ -50,24 +49,12 @@ class LakeError(ValueError):
     """No lake at the path, or a version it does not have (one line for the user)."""
 
 
-def _duckdb_type(t: pa.DataType) -> str:
-    if pa.types.is_dictionary(t) or pa.types.is_string(t):
-        return "VARCHAR"
-    return {
-        pa.int8(): "TINYINT",
-        pa.int32(): "INTEGER",
-        pa.int64(): "BIGINT",
-        pa.float32(): "FLOAT",
-        pa.float64(): "DOUBLE",
-    }[t]
-
-
 def _quote(value: str) -> str:
     return "'" + value.replace("'", "''") + "'"
 
 
 def _empty(table: str) -> str:
-    columns = [f"cast(null as {_duckdb_type(f.type)}) as {f.name}" for f in SCHEMAS[table]]
+    columns = [f"cast(null as {duckdb_type(f.type)}) as {f.name}" for f in SCHEMAS[table]]
     columns += [f"cast(null as VARCHAR) as {k}" for k in PARTITION_KEYS]
     return f"select {', '.join(columns)} where false"
 

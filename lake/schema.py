@@ -29,6 +29,8 @@ STEPS = pa.schema(
         pa.field("tau_s", pa.float32(), nullable=False),
         pa.field("lane_change", pa.int8(), nullable=False),
         pa.field("action", pa.int8()),
+        pa.field("could_left", pa.bool_()),
+        pa.field("could_right", pa.bool_()),
         pa.field("reward", pa.float32()),
     ]
 )
@@ -137,6 +139,15 @@ COLUMNS: dict[str, dict[str, Column]] = {
             "action chosen at t (0 keep, 1 left, 2 right) by the phase's AV policy (DQN, keep, "
             "random); null where no policy acts (HVs, baseline AVs, t < loading_s)",
         ),
+        "could_left": Column(
+            "",
+            "whether left was a possible action at t: a lane exists to the left and, with "
+            "dqn.mask_unsafe_changes, SUMO would carry the change out (vehicle.couldChangeLane); "
+            "null where no policy acts",
+        ),
+        "could_right": Column(
+            "", "whether right was a possible action at t, as could_left; null where no policy acts"
+        ),
         "reward": Column(
             "",
             "DQN reward R(t) = w_speed u - w_lane_change I of the AV at t (also under keep and "
@@ -218,7 +229,26 @@ PARTITIONS: dict[str, Column] = {
 }
 
 
+DUCKDB_TYPES = {
+    pa.bool_(): "BOOLEAN",
+    pa.int8(): "TINYINT",
+    pa.int32(): "INTEGER",
+    pa.int64(): "BIGINT",
+    pa.float32(): "FLOAT",
+    pa.float64(): "DOUBLE",
+    pa.string(): "VARCHAR",
+    pa.json_(): "JSON",
+    pa.timestamp("us", tz="UTC"): "TIMESTAMPTZ",
+}
+
+
+def duckdb_type(t: pa.DataType) -> str:
+    """The type a catalog view gives an Arrow column (a dictionary of strings is a VARCHAR)."""
+    return DUCKDB_TYPES[t.value_type if pa.types.is_dictionary(t) else t]
+
+
 __all__ = [
-    "CLASSES", "COLUMNS", "EPISODES", "NETWORK_FILE", "PARTITION_KEYS", "PARTITIONS", "PHASES",
-    "RUNS", "SCHEMAS", "STEPS", "TABLES", "VEHICLES", "Column", "lake_root",
+    "CLASSES", "COLUMNS", "DUCKDB_TYPES", "EPISODES", "NETWORK_FILE", "PARTITION_KEYS",
+    "PARTITIONS", "PHASES", "RUNS", "SCHEMAS", "STEPS", "TABLES", "VEHICLES", "Column",
+    "duckdb_type", "lake_root",
 ]  # fmt: skip

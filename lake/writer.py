@@ -90,7 +90,8 @@ class StepsHasher:
                 values = column.to_numpy(zero_copy_only=False).astype(np.int8)
             else:
                 dtype = field.type.to_pandas_dtype()
-                values = column.fill_null(0).to_numpy(zero_copy_only=False).astype(dtype)
+                zero = pa.scalar(False if pa.types.is_boolean(field.type) else 0, field.type)
+                values = column.fill_null(zero).to_numpy(zero_copy_only=False).astype(dtype)
             self._values[i].update(np.ascontiguousarray(values).tobytes())
             if field.nullable:
                 valid = column.is_valid().to_numpy(zero_copy_only=False).astype(np.uint8)

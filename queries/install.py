@@ -74,6 +74,7 @@ MANIFEST = (
     "equilibrium",
     "pareto",
     "policy_check",
+    "convergence",
     # game: what the bargaining-game benchmark reads
     "benchmark_cells",
     "cell_gains",

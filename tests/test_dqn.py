@@ -12,7 +12,6 @@ from collect.dqn import (
     Learner,
     QNetwork,
     ReplayBuffer,
-    action_mask,
     build_states,
     epsilon,
     learning_rate,
@@ -23,7 +22,7 @@ from collect.dqn import (
 )
 from collect.profile import Dqn
 from collect.scenario import AV, HV
-from collect.sim import StepState
+from collect.sim import StepState, action_mask
 
 RING_M = 1000.0
 RADIUS = RING_M / (2 * math.pi)
@@ -40,6 +39,10 @@ def test_epsilon_schedule_of_the_paper(episode: int, expected: float) -> None:
 def test_learning_rate_decays_by_0_99_per_episode() -> None:
     assert learning_rate(0, 1e-3, 0.99) == pytest.approx(1e-3)
     assert learning_rate(100, 1e-3, 0.99) == pytest.approx(1e-3 * 0.366032, rel=1e-5)
+    # applied once per 20 episodes: constant within a block, 0.99 per block
+    assert learning_rate(19, 1e-3, 0.99, 20) == pytest.approx(1e-3)
+    assert learning_rate(20, 1e-3, 0.99, 20) == pytest.approx(0.99e-3)
+    assert learning_rate(1999, 1e-3, 0.99, 20) == pytest.approx(1e-3 * 0.99**99)
 
 
 def ring_state(pos: list[float], lane: list[int], cls: list[int], speed: list[float]) -> StepState:

@@ -18,12 +18,12 @@ from conftest import ROOT, run_cli
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test
 
-from collect.dqn import action_mask, build_states, reward
+from collect.dqn import build_states, reward
 from collect.env import RingEnv, RingGymEnv, agent_name
 from collect.profile import Profile, load_profile, profile_from_dict
 from collect.scenario import AV
 from collect.seeds import eval_seed
-from collect.sim import ACTION_KEEP, ACTION_LEFT
+from collect.sim import ACTION_KEEP, ACTION_LEFT, action_mask
 from collect.train import recorded_actions
 from lake.catalog import connect
 from lake.writer import episode_file, run_json_path
@@ -57,7 +57,10 @@ def test_reset_runs_the_loading_period_and_observes_like_the_builtin_agents() ->
     assert np.array_equal(sim.agents, np.flatnonzero(sim.draws.cls == AV))
     state = env._state
     states = build_states(state, sim.agents, cfg, ring.lanes, ring.length_m)
-    masks = action_mask(state.lane[sim.agents], ring.lanes)
+    masks = state.possible  # the lanes' actions, less the changes SUMO would refuse
+    assert (
+        masks[:, ACTION_KEEP].all() and not (masks & ~action_mask(state.lane[sim.agents], 3)).any()
+    )
     for k, a in enumerate(env.agents):
         assert obs[a].dtype == np.float32 and np.array_equal(obs[a], states[k])
         assert infos[a]["action_mask"].dtype == np.int8
@@ -181,10 +184,10 @@ def test_recorded_episodes_are_the_builtin_rows_and_every_relation_reads_them(
 def test_gymnasium_wrapper_one_learner_among_scripted_avs(tmp_path: Path) -> None:
     profile = short()
     check_env(RingGymEnv(profile, SCENARIO, others="random"), skip_render_check=True)
-    calls = []
+    masks = []  # the possible actions each step, as the scripted AVs saw them
 
     def right_where_possible(states: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        calls.append(len(states))
+        masks.append(mask.copy())
         return np.where(mask[:, 2], 2, 0)
 
     lake = tmp_path / "lake"
@@ -199,21 +202,24 @@ def test_gymnasium_wrapper_one_learner_among_scripted_avs(tmp_path: Path) -> Non
         assert not terminated and np.isfinite(r)
         steps += 1
     env.close()
-    assert calls == [24] * steps
+    assert [len(m) for m in masks] == [24] * steps
     table = _steps(lake, "gym", "eval").to_pydict()
-    agents = set(env.ring.sim.agents.tolist())
-    lanes = profile.ring.lanes
+    row = {int(v): k for k, v in enumerate(env.ring.sim.agents)}
     checked = 0
     columns = (table["t"], table["veh"], table["lane"], table["action"])
     for t, veh, lane, action in zip(*columns, strict=True):
         if action is None or t >= profile.sim.sim_s:  # loading rows, the last row (keep)
             continue
-        assert veh in agents
-        if veh == env.ring.sim.agents[3]:
-            assert action == (ACTION_LEFT if lane < lanes - 1 else ACTION_KEEP)
+        k = row[veh]
+        mask = masks[round((t - profile.sim.loading_s) / profile.sim.step_s)][k]
+        assert mask[ACTION_KEEP] and (lane < profile.ring.lanes - 1 or not mask[ACTION_LEFT])
+        if k == 3:  # the learner asks left every step; where left is not possible it keeps
+            assert action == (ACTION_LEFT if mask[ACTION_LEFT] else ACTION_KEEP)
         else:
-            assert action == (2 if lane > 0 else ACTION_KEEP)
+            assert action == (2 if mask[2] else ACTION_KEEP)
         checked += 1
+    assert checked == steps * 24
+    assert any(m[:, 1:].any() for m in masks)  # some change was possible: the mask is not all keep
     assert checked == steps * 24
 
 

@@ -152,3 +152,41 @@ def test_ring_leaders_on_a_hand_made_ring() -> None:
     assert gap[1] == pytest.approx(15.0)  # 990 -> 10, across the ring's origin
     assert np.isnan(gap[3])  # alone in its lane
     assert gap[4] == pytest.approx(25.0) and gap[5] == pytest.approx(965.0)
+
+
+@pytest.mark.parametrize("masked", [True, False])
+def test_possible_actions_are_the_changes_sumo_carries_out(masked: bool) -> None:
+    """AVs asking for a random possible change each step at d25 (where gaps open): no AV ever
+    changes lane unasked. With `mask_unsafe_changes` the mask is SUMO's own safety check, so
+    most chosen changes are carried out in the next step (measured 83 % over 300 s); without
+    it, a change is offered wherever the lane exists and most requests are refused."""
+    p = Profile(name="t", scenarios=("d25_av50",))
+    p = dataclasses.replace(
+        p,
+        sim=dataclasses.replace(p.sim, sim_s=300.0),
+        dqn=dataclasses.replace(p.dqn, mask_unsafe_changes=masked),
+    )
+    rng = np.random.default_rng(0)
+    chosen = carried_out = 0
+    with RingSim(p, "d25_av50", p.sim.sim_s, controlled=True) as sim:
+        state = sim.reset(11)
+        while not sim.done:
+            action, asked = None, None
+            if state.possible is not None:
+                m = state.possible
+                assert m[:, 0].all()  # keep is always possible
+                a = (rng.random((len(m), 1)) > np.cumsum(m / m.sum(1, keepdims=True), 1)).sum(1)
+                action = np.full(sim.draws.n, -1, np.int8)
+                action[sim.agents] = a
+                asked = a != 0
+            state = sim.step(action)
+            if asked is not None:
+                changed = state.lane_change[sim.agents] != 0
+                assert not (changed & ~asked).any()
+                chosen += asked.sum()
+                carried_out += changed.sum()
+    assert chosen > 50
+    if masked:
+        assert carried_out / chosen >= 0.7
+    else:
+        assert carried_out / chosen <= 0.3

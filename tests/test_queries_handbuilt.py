@@ -84,6 +84,10 @@ class HandLake:
                     }
                     | s
                 )
+                row = rows[-1]  # an acting AV's possible actions: those its lane allows
+                acts = row["action"] is not None
+                row.setdefault("could_left", bool(row["lane"] < 2) if acts else None)
+                row.setdefault("could_right", bool(row["lane"] > 0) if acts else None)
         first = {s["veh"]: s for s in next(iter(steps.values()))}
         vehicles = pa.Table.from_pylist(
             [

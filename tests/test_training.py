@@ -91,7 +91,8 @@ def test_episode_records_carry_learning_figures(smoke_lake: Path) -> None:
             assert eps == 1.0 and loss is None and lr is None
         else:
             assert loss is not None and 0.0 < eps < 1.0
-            assert lr == 1e-3 * 0.99**episode
+            cfg = SMOKE.dqn  # decayed once per lr_decay_every_episodes episodes
+            assert lr == 1e-3 * cfg.lr_decay ** (episode // cfg.lr_decay_every_episodes)
     for _, scenario, episode, seed, reward, _, eps, _, checkpoint in evals:
         assert seed == eval_seed(SMOKE, episode) and eps == 0.0 and reward is not None
         assert checkpoint == f"checkpoints/run=smoke/scenario={scenario}/episode-00003.pt"

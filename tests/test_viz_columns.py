@@ -8,8 +8,8 @@ import pytest
 from conftest import ROOT, run_cli
 
 from lake.catalog import connect
-from lake.schema import COLUMNS, PARTITION_KEYS, PARTITIONS, RUNS, SCHEMAS
-from viz.columns import column_rows, duckdb_type
+from lake.schema import COLUMNS, PARTITION_KEYS, PARTITIONS, RUNS, SCHEMAS, duckdb_type
+from viz.columns import column_rows
 
 
 def test_committed_page_is_current() -> None:

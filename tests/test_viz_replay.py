@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from collections import defaultdict
@@ -10,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+import torch
 from conftest import run_cli
 from rerun.chunk import RrdReader
 
@@ -206,23 +208,46 @@ def test_every_colour_reads_on_both_viewer_themes(recording: Path) -> None:
                 assert _contrast(rgb, background) >= 2.0, (path, rgb, theme)
 
 
+DQN_KEY = ("moving", "eval", "d25_av50", 0)
+
+
 @pytest.fixture(scope="module")
-def dqn_recording(smoke_lake: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+def moving_lake(smoke_lake: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The smoke lake plus a run `moving`: d25_av50's trained network with its output biased
+    towards changing lane, evaluated greedily. With the unsafe changes masked, the smoke
+    training's own greedy policy keeps its lane throughout; this one changes lane wherever SUMO
+    allows it, so its replay has lane-change decisions to draw."""
+    lake = tmp_path_factory.mktemp("moving") / "lake"
+    shutil.copytree(smoke_lake, lake)
+    common = ("--profile", "smoke", "--run", "moving", "--lake", str(lake), "--workers", "1")
+    run_cli("ringlake", "collect", *common, "--scenarios", "d25_av50", "--phases", "train")
+    path = lake / "checkpoints/run=moving/scenario=d25_av50/episode-00003.pt"
+    state = torch.load(path, weights_only=False)
+    bias = next(k for k in reversed(list(state["online"])) if k.endswith("bias"))
+    state["online"][bias] += torch.tensor([0.0, 50.0, 50.0])
+    torch.save(state, path)
+    run_cli("ringlake", "collect", *common, "--scenarios", "d25_av50", "--phases", "eval")
+    return lake
+
+
+@pytest.fixture(scope="module")
+def dqn_recording(moving_lake: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     out = tmp_path_factory.mktemp("replay") / "eval.rrd"
+    run, phase, scenario, episode = DQN_KEY
     result = run_cli(
-        "viz", "replay", "--lake", str(smoke_lake), "--run", "smoke", "--phase", "eval",
-        "--scenario", "d25_av50", "--episode", "0", "--out", str(out),
+        "viz", "replay", "--lake", str(moving_lake), "--run", run, "--phase", phase,
+        "--scenario", scenario, "--episode", str(episode), "--out", str(out),
     )  # fmt: skip
     return out, result.stdout
 
 
 def test_dqn_replay_has_every_avs_q_values_at_its_decisions(
-    dqn_recording: tuple[Path, str], smoke_lake: Path
+    dqn_recording: tuple[Path, str], moving_lake: Path
 ) -> None:
     path, stdout = dqn_recording
     chunks = read_rrd(path)
-    key = ("smoke", "eval", "d25_av50", 0)
-    with connect(smoke_lake) as con:
+    key = DQN_KEY
+    with connect(moving_lake) as con:
         decisions = con.execute(
             f"select veh, t, action from steps where {WHERE} and action is not null "
             "order by veh, t",
@@ -252,16 +277,16 @@ def test_dqn_replay_has_every_avs_q_values_at_its_decisions(
 
 
 def test_dqn_replay_marks_each_lane_change_decision_with_an_arrow(
-    dqn_recording: tuple[Path, str], smoke_lake: Path
+    dqn_recording: tuple[Path, str], moving_lake: Path
 ) -> None:
     path, _ = dqn_recording
-    key = ("smoke", "eval", "d25_av50", 0)
-    with connect(smoke_lake) as con:
+    key = DQN_KEY
+    with connect(moving_lake) as con:
         moves = con.execute(
             f"select t, x_m, y_m, action from steps where {WHERE} and action in (1, 2)",
             list(key),
         ).fetchall()
-    assert moves, "the smoke policy asks for a few lane changes in this episode"
+    assert len(moves) >= 10, "the biased policy changes lane wherever it can"
     times, arrows = temporal(read_rrd(path)["/ring/decisions"], "Arrows2D:origins")
     at = dict(zip(times, arrows, strict=True))
     assert sum(len(a) for a in arrows) == len(moves)
@@ -277,7 +302,7 @@ def test_dqn_replay_marks_each_lane_change_decision_with_an_arrow(
     # the moving AV's label at that step gives its Q-values and the choice
     times, labels = temporal(read_rrd(path)["/ring/vehicles"], "Points2D:labels")
     by_time = dict(zip(times, labels, strict=True))
-    with connect(smoke_lake) as con:
+    with connect(moving_lake) as con:
         asked = con.execute(
             f"select t, veh, action from steps where {WHERE} and action in (1, 2)", list(key)
         ).fetchall()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pyarrow as pa
 
-from lake.schema import COLUMNS, PARTITION_KEYS, PARTITIONS, RUNS, SCHEMAS, Column
+from lake.schema import COLUMNS, PARTITION_KEYS, PARTITIONS, RUNS, SCHEMAS, Column, duckdb_type
 
 PAPER_TITLE = (
     "Self-Interest and Systemic Benefits: Emergence of Collective Rationality in Mixed Autonomy "
@@ -71,23 +71,6 @@ AVs, both rounded half up: `d40_av75` has 75 vehicles, 56 of them AVs; `d70_av75
 The paper's grid is densities 25, 40, 55 and 70 with AV shares 25, 50 and 75 %; the `idm`
 profile adds single-class rings (`av0`: HVs only, `av100`: AVs only).
 """
-
-
-DUCKDB_TYPES = {
-    pa.int8(): "TINYINT",
-    pa.int32(): "INTEGER",
-    pa.int64(): "BIGINT",
-    pa.float32(): "FLOAT",
-    pa.float64(): "DOUBLE",
-    pa.string(): "VARCHAR",
-    pa.json_(): "JSON",
-    pa.timestamp("us", tz="UTC"): "TIMESTAMPTZ",
-}
-
-
-def duckdb_type(t: pa.DataType) -> str:
-    """The type a catalog view gives the column (a dictionary string is a VARCHAR)."""
-    return DUCKDB_TYPES[t.value_type if pa.types.is_dictionary(t) else t]
 
 
 def _type(t: pa.DataType) -> str:

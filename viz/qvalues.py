@@ -63,7 +63,7 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
     """Rebuild every DQN decision's state of the episode `key` and run the checkpoint on it."""
     import torch
 
-    from collect.dqn import QNetwork, action_mask, build_states
+    from collect.dqn import QNetwork, build_states
     from collect.profile import profile_from_dict
 
     path = Path(lake) / checkpoint
@@ -78,7 +78,8 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
     network.eval()
 
     rows = con.execute(
-        "select t, veh, cls = 'AV' as is_av, lane, pos_m, x_m, y_m, speed_mps, action "
+        "select t, veh, cls = 'AV' as is_av, lane, pos_m, x_m, y_m, speed_mps, action, "
+        "coalesce(could_left, false) as could_left, coalesce(could_right, false) as could_right "
         "from steps where run = ? and phase = ? and scenario = ? and episode = ? "
         "order by t, veh",
         key.params(),
@@ -104,7 +105,10 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
             )
             states = build_states(state, agents, cfg, lanes, ring_m)
             out_q.append(network(torch.from_numpy(states)).numpy())
-            out_mask.append(action_mask(grid["lane"][i][agents], lanes))
+            # the possible actions the policy chose from, as the lake recorded them
+            keep = np.ones(len(agents), bool)
+            left, right = grid["could_left"][i][agents], grid["could_right"][i][agents]
+            out_mask.append(np.column_stack([keep, left, right]))
             out_t.append(np.full(len(agents), grid["t"][i][0]))
             out_veh.append(agents)
             out_rec.append(np.ma.filled(action[i, agents], -1))

@@ -19,7 +19,8 @@ final as (
         cast(profile -> 'sim' ->> 'step_s' as double) as step_s,
         cast(profile -> 'sim' ->> 'loading_s' as double) as loading_s,
         cast(profile -> 'vehicles' ->> 'length_m' as double) as veh_length_m,
-        cast(profile -> 'vehicles' ->> 'min_gap_m' as double) as min_gap_m
+        cast(profile -> 'vehicles' ->> 'min_gap_m' as double) as min_gap_m,
+        cast(profile -> 'train' ->> 'warmup_episodes' as integer) as warmup_episodes
     from profiles
 )
 
