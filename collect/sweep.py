@@ -14,9 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from tqdm import tqdm
-
 from collect.profile import Profile
+from collect.progress import episode_note, progress_display
 from collect.train import COMPARATORS, evaluation_episode, train_scenario
 
 if TYPE_CHECKING:
@@ -87,18 +86,12 @@ def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, 
 def run_sweep(
     profile: Profile, lake: Path, run: str, jobs: list[Job], executor: Executor
 ) -> Summary:
-    """Run `jobs` on `executor` (collect.executors), with a progress bar over simulated time."""
+    """Run `jobs` on `executor` (collect.executors), showing the progress over simulated time
+    (collect.progress: a bar on a terminal, log lines elsewhere)."""
     summary = Summary()
     total_s = sum(len(j.episodes) * profile.episode_s(j.phase) for j in jobs)
     done_s: dict[tuple[str, str, int], float] = {}
-    bar = tqdm(
-        total=total_s,
-        unit="sim-s",
-        desc="collect",
-        dynamic_ncols=True,
-        mininterval=1.0,
-        smoothing=0.1,
-    )
+    display = progress_display(total_s)
     pending = {j.key: j for j in jobs}
     finished: set[str] = set()
     running = 0
@@ -110,7 +103,7 @@ def run_sweep(
                     running += 1
                     del pending[key]
             done = executor.wait(timeout_s=0.2)
-            _drain(executor.progress(), done_s, bar, profile)
+            note = _drain(executor.progress(), done_s, profile)
             for job, results, error in done:
                 running -= 1
                 finished.add(job.key)
@@ -128,19 +121,19 @@ def run_sweep(
                     else:
                         summary.episodes += 1
                         summary.rows += result["rows"]
-            bar.n = min(sum(done_s.values()), total_s)
-            bar.refresh()
-    bar.close()
+            display.update(sum(done_s.values()), note)
+    display.close()
     return summary
 
 
-def _drain(reports: Iterable[tuple], done_s: dict, bar: tqdm, profile: Profile) -> None:
+def _drain(reports: Iterable[tuple], done_s: dict, profile: Profile) -> str | None:
+    """Count `reports` into `done_s`; the latest report from inside an episode, if any."""
+    note = None
     for phase, scenario, episode, t in reports:
-        sim_s = profile.episode_s(phase)
-        done_s[(phase, scenario, episode)] = sim_s if t is None else t
-        bar.set_postfix_str(
-            f"{scenario} {phase} ep {episode} t={sim_s if t is None else t:.0f}s", refresh=False
-        )
+        done_s[(phase, scenario, episode)] = profile.episode_s(phase) if t is None else t
+        if t is not None:
+            note = episode_note(phase, scenario, episode, t)
+    return note
 
 
 def default_workers() -> int:

@@ -24,8 +24,19 @@ def run_cli(*args: str, check: bool = True, cwd: Path | None = None) -> subproce
 
 
 @pytest.fixture(scope="session")
-def smoke_lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A lake holding the whole smoke profile (run name `smoke`), with its catalog."""
+def smoke_collection(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[Path, subprocess.CompletedProcess]:
+    """The whole smoke profile collected (run name `smoke`) with its catalog, through the real
+    CLI with its output captured (stderr is a pipe, not a terminal): the lake and the process."""
     lake = tmp_path_factory.mktemp("smoke") / "lake"
-    run_cli("ringlake", "collect", "--profile", "smoke", "--lake", str(lake), "--workers", "2")
-    return lake
+    done = run_cli(
+        "ringlake", "collect", "--profile", "smoke", "--lake", str(lake), "--workers", "2"
+    )
+    return lake, done
+
+
+@pytest.fixture(scope="session")
+def smoke_lake(smoke_collection: tuple[Path, subprocess.CompletedProcess]) -> Path:
+    """A lake holding the whole smoke profile (run name `smoke`), with its catalog."""
+    return smoke_collection[0]

@@ -105,7 +105,8 @@ def test_ray_cluster_writes_the_pools_lake_also_after_a_worker_is_killed(
     jobs = 4 * len(SMOKE.scenarios) * SMOKE.eval.episodes + len(SMOKE.scenarios)
     assert f"{episodes} episode(s) written, 0 already committed" in out
     assert f"ray: {jobs} job(s) on 2 node(s)" in out  # both nodes ran jobs
-    # the progress bar got the tasks' reports from inside episodes (every 50 simulated s)
+    # the progress log (stderr is a pipe: lines, not a bar) got the tasks' reports from inside
+    # episodes (every 50 simulated s): its first line is the first report's
     assert re.search(r" ep \d+ t=(50|100|150|200)s", err), err[-2000:]
     assert _episodes(lake) == _episodes(smoke_lake)
     report = check_lake(lake, hashes=True)  # the killed writer's temporary file is invisible
