@@ -1,15 +1,18 @@
-"""The column dictionary: docs/columns.md is current, and it names what the catalog really has."""
+"""The column dictionary: docs/columns.md is current, and it names what the catalog really has:
+the lake's columns and the relations of `queries` with their signatures and columns."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import duckdb
 import pytest
 from conftest import ROOT, run_cli
 
-from lake.catalog import connect
+from lake.catalog import connect, view_sql
 from lake.schema import COLUMNS, PARTITION_KEYS, PARTITIONS, RUNS, SCHEMAS
-from viz.columns import column_rows, duckdb_type
+from queries.dictionary import catalog_names, describe, relations
+from viz.columns import column_rows, duckdb_type, markdown
 
 
 def test_committed_page_is_current() -> None:
@@ -53,3 +56,48 @@ def test_catalog_views_have_exactly_the_documented_columns(smoke_lake: Path) -> 
             # the hive partition folders follow the file's own columns (DuckDB orders them)
             partitions = [] if table == "runs" else [(k, "VARCHAR") for k in PARTITION_KEYS]
             assert sorted(got[len(own) :]) == sorted(partitions), table
+
+
+def test_the_relations_documented_are_the_real_catalogs(smoke_lake: Path) -> None:
+    """The page's relations come from an empty lake's catalog; a collected lake's catalog has
+    the same relations, parameters and output columns (names and types)."""
+    documented = relations()
+    assert documented and len({r.name for r in documented}) == len(documented)
+    with duckdb.connect() as con:  # the lake's own relations: its views of an empty lake
+        for statement in view_sql(smoke_lake.parent / "no-lake"):
+            con.execute(statement)
+        lake_own = set(catalog_names(con))
+    signatures = {r.name: r.parameters for r in documented}
+    with connect(smoke_lake) as con:
+        names = [n for n in catalog_names(con) if n not in lake_own]
+        assert sorted(names) == sorted(signatures)  # every relation, and only those
+        real = describe(con, names, signatures)  # raises if a macro's parameters differ
+    assert [(r.name, r.kind, r.columns) for r in real] == [
+        (r.name, r.kind, r.columns) for r in documented
+    ]
+    page = markdown()
+    for r in documented:
+        assert f"#### `{r.signature}`" in page
+    assert "#### `lane_change_summary(from_s := NULL)`" in page  # called with parentheses
+
+
+@pytest.mark.parametrize(
+    "name, required", [("edie_cells", ""), ("pareto", ""), ("benchmark_cells", "'smoke'")]
+)
+def test_the_defaults_shown_are_the_ones_duckdb_applies(
+    smoke_lake: Path, name: str, required: str
+) -> None:
+    """Calling a macro with every default spelled out as the page shows it gives the rows of
+    calling it without them."""
+    (relation,) = [r for r in relations() if r.name == name]
+    shown = [f"{p.name} := {p.default}" for p in relation.parameters if p.default is not None]
+    assert shown
+    implicit = f"select * from {name}({required})"
+    explicit = f"select * from {name}({', '.join(filter(None, [required, *shown]))})"
+    with connect(smoke_lake) as con:
+        n = con.execute(f"select count(*) from ({implicit})").fetchone()[0]
+        differ = con.execute(
+            f"select count(*) from (({implicit}) except all ({explicit})) "
+            f"union all select count(*) from (({explicit}) except all ({implicit}))"
+        ).fetchall()
+    assert n > 0 and differ == [(0,), (0,)], (n, differ)
