@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import duckdb
 import numpy as np
 import polars as pl
 import pytest
@@ -22,10 +21,10 @@ from queries.game.compare import (
     surplus_points,
     surplus_points_by_step,
 )
-from queries.game.data import load_cells, pareto_min_tau
+from queries.game.data import load_cells
 from queries.game.fit import density_grid, fit_lambda, lambda_loss
+from queries.game.headline import pareto_verdict
 from queries.game.model import default_game
-from queries.install import sql_files
 from queries.units import VPM_MPS_TO_VPH
 
 GAME = default_game()
@@ -214,28 +213,48 @@ def test_fundamental_diagrams_model_curves_and_simulated_gain() -> None:
     assert gains[25]["sim_gain_vph_lane"] is None
 
 
-def test_pareto_min_tau_reads_the_relation() -> None:
-    con = duckdb.connect()
-    con.execute(sql_files()["catalog_relations"].read_text())  # what `fetch` looks names up in
-    con.execute(
-        """
-        create macro pareto() as table
-        select * from (values
-            ('r', 'd25_av50', 0.00, false, true, false),
-            ('r', 'd25_av50', 0.01, false, true, false),
-            ('r', 'd25_av50', 0.02, true, true, true),
-            ('r', 'd70_av75', 0.00, false, false, false),
-            ('r', 'd70_av75', 0.01, true, true, true),
-            ('r', 'd70_av75', 0.02, true, true, true),
-            ('r', 'd40_av25', 0.00, null, null, null),
-            ('r', 'd40_av25', 0.01, null, null, null),
-            ('r', 'd40_av25', 0.02, null, null, null)
-        ) as t (run, scenario, tau, av_ok, hv_ok, pareto_efficient)
-        """
+def test_smallest_tau_per_class_over_scenarios() -> None:
+    """The one computation of the smallest τ (queries.game.headline.pareto_verdict, what the
+    summary and the report show): per scenario the smallest τ at which a class passes, then the
+    largest over scenarios; any scenario not judged leaves every class's τ None."""
+    rows = [  # scenario, tau, av_ok, hv_ok, pareto_efficient
+        ("d25_av50", 0.00, False, True, False),
+        ("d25_av50", 0.01, False, True, False),
+        ("d25_av50", 0.02, True, True, True),
+        ("d70_av75", 0.00, False, False, False),
+        ("d70_av75", 0.01, True, True, True),
+        ("d70_av75", 0.02, True, True, True),
+        ("d40_av25", 0.00, None, None, None),
+        ("d40_av25", 0.01, None, None, None),
+        ("d40_av25", 0.02, None, None, None),
+    ]
+    frame = pl.DataFrame(
+        [(*r, 2, 0 if r[2] is None else 2, 1.0, 1.0, None) for r in rows],
+        schema=[
+            "scenario",
+            "tau",
+            "av_ok",
+            "hv_ok",
+            "pareto_efficient",
+            "n_eval_episodes",
+            "n_episodes",
+            "av_ratio",
+            "hv_ratio",
+            "short_of",
+        ],
+        orient="row",
     )
-    out = pareto_min_tau(con, "r")
-    assert out == {"n_scenarios": 3, "n_judged": 2, "AV": 0.02, "HV": 0.01, "both": 0.02}
-    assert pareto_min_tau(con, "nobody")["both"] is None
+    judged = pareto_verdict(frame, ["d25_av50", "d70_av75"])
+    assert judged["min_tau"] == {"HV": 0.01, "AV": 0.02, "both": 0.02}
+    assert judged["verdict"] == "established at τ = 2 % in all 2 scenarios"
+    per = {p["scenario"]: p["min_tau"] for p in judged["scenarios"]}
+    assert per == {
+        "d25_av50": {"HV": 0.0, "AV": 0.02, "both": 0.02},
+        "d70_av75": {"HV": 0.01, "AV": 0.01, "both": 0.01},
+    }
+    every = pareto_verdict(frame, ["d25_av50", "d70_av75", "d40_av25"])
+    assert every["min_tau"] == {"HV": None, "AV": None, "both": None}
+    assert (every["n_judged"], every["n_scenarios"], every["established"]) == (2, 3, False)
 
 
 def test_game_cli_no_avs_gives_the_hv_nominal_speed() -> None:

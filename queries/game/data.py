@@ -58,24 +58,3 @@ def load_step_gains(
     """Spatial organisation gain per eval episode and step, with the ring's class densities
     (`step_gains`)."""
     return _frame(con, "step_gains", of_run=run, from_s=from_s)
-
-
-def pareto_min_tau(con: duckdb.DuckDBPyConnection, run: str) -> dict[str, Any]:
-    """The smallest tolerance τ of `pareto()` at which every judged scenario passes, per class.
-
-    A scenario is judged when some eval episode reached equilibrium (its verdicts are not
-    null); None where no τ of the relation suffices or nothing could be judged.
-    """
-    rows = pl.from_arrow(fetch(con, "pareto", run=run))
-    judged = rows.filter(pl.col("pareto_efficient").is_not_null())
-    out: dict[str, Any] = {
-        "n_scenarios": rows["scenario"].n_unique(),
-        "n_judged": judged["scenario"].n_unique(),
-    }
-    for key, column in (("AV", "av_ok"), ("HV", "hv_ok"), ("both", "pareto_efficient")):
-        if judged.is_empty():
-            out[key] = None
-            continue
-        per_tau = judged.group_by("tau").agg(pl.col(column).all()).filter(pl.col(column))
-        out[key] = float(per_tau["tau"].min()) if not per_tau.is_empty() else None
-    return out
