@@ -1,5 +1,5 @@
-"""python -m collect run --profile demo|smoke|paper|FILE.toml [--lake] [--run] [--scenarios]
-[--phases] [--workers N] [--executor pool|ray [--address auto|HOST:PORT]];
+"""python -m collect run --profile demo|smoke|paper|idm|bench|FILE.toml [--lake] [--run]
+[--scenarios] [--phases] [--workers N] [--executor pool|ray [--address auto|HOST:PORT]];
 python -m collect verify --run R --phase P --scenario S --episode E"""
 
 from __future__ import annotations
@@ -12,7 +12,14 @@ from pathlib import Path
 
 from collect.executors import EXECUTORS, ExecutorError, make_executor
 from collect.network import write_network
-from collect.profile import ProfileError, check_name, load_profile, parse_scenario
+from collect.profile import (
+    PROFILE_DIR,
+    ProfileError,
+    check_name,
+    load_profile,
+    parse_scenario,
+)
+from lake.cli import OneLineParser
 from lake.lock import RunLock, RunLocked
 from lake.schema import NETWORK_FILE, PHASES, lake_root
 from lake.writer import prepare_run, run_bytes, write_run
@@ -122,18 +129,12 @@ def _collect(profile, selected, scenarios, phases, run: str, lake: Path, executo
     return 1 if summary.failures else 0
 
 
-class _Parser(argparse.ArgumentParser):
-    """Usage errors in one line, like every other bad input."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"error: {message} (see {self.prog} --help)\n")
-
-
 def main(argv: list[str] | None = None) -> int:
-    parser = _Parser(prog="python -m collect", description="ringlake collection")
+    parser = OneLineParser(prog="python -m collect", description="ringlake collection")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a profile's simulations into the lake")
-    run.add_argument("--profile", default="demo", help="smoke, demo, paper or a TOML file")
+    profiles = ", ".join(sorted(p.stem for p in PROFILE_DIR.glob("*.toml")))
+    run.add_argument("--profile", default="demo", help=f"{profiles} or a TOML file (default demo)")
     run.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
     run.add_argument("--run", help="run name (default: the profile's name)")
     run.add_argument("--scenarios", help="comma-separated subset, e.g. d40_av50,d70_av75")

@@ -17,6 +17,7 @@ from lake.catalog import (
     connect,
 )
 from lake.check import check_lake
+from lake.cli import OneLineParser
 from lake.layout import lake_root
 
 SHELL_HELP = """\
@@ -25,13 +26,6 @@ SHELL_HELP = """\
 .help            this help
 Ctrl-D or .quit  leave
 SQL statements end with ';' (read only: SELECT, EXPLAIN, DESCRIBE, SHOW, SUMMARIZE)"""
-
-
-class _Parser(argparse.ArgumentParser):
-    """Usage errors in one line, like every other bad input."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"error: {message} (see {self.prog} --help)\n")
 
 
 def _positive(value: str) -> int:
@@ -60,7 +54,11 @@ def _error(message: str, code: int = 2) -> int:
 
 
 def _first_line(e: BaseException) -> str:
-    return (str(e).strip().splitlines() or [type(e).__name__])[0]
+    """The error's first line, and DuckDB's suggestion if it makes one (`Did you mean "steps"?`)."""
+    lines = str(e).strip().splitlines() or [type(e).__name__]
+    if len(lines) > 1 and lines[1].startswith("Did you mean"):
+        return f"{lines[0]} {lines[1]}"
+    return lines[0]
 
 
 def _print_relation(con: duckdb.DuckDBPyConnection, sql: str, max_rows: int) -> None:
@@ -127,8 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     lake_option.add_argument(
         "--lake", default=argparse.SUPPRESS, help="lake root (default: $RINGLAKE_LAKE or data/lake)"
     )
-    parser = _Parser(prog="python -m lake", description=__doc__, parents=[lake_option])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = OneLineParser(prog="python -m lake", description=__doc__, parents=[lake_option])
+    sub = parser.add_subparsers(dest="command", required=True)
     check = sub.add_parser("check", parents=[lake_option], help="verify the logs and files")
     check.add_argument("--hashes", action="store_true", help="also read every page and hash")
     catalog = sub.add_parser("catalog", parents=[lake_option], help="(re)write catalog.duckdb")

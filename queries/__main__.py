@@ -9,6 +9,7 @@ import shlex
 import sys
 from typing import Any
 
+from lake.cli import OneLineParser
 from queries import paper
 from queries.game.model import V0_TREATMENTS, default_game
 from queries.relations import fetch
@@ -319,7 +320,7 @@ def summary_command(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m queries", description="ringlake queries")
+    parser = OneLineParser(prog="python -m queries", description="ringlake queries")
     sub = parser.add_subparsers(dest="command", required=True)
 
     summary = sub.add_parser("summary", help="the game benchmark's headline figures for a run")

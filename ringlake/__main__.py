@@ -19,6 +19,7 @@ import lake.__main__
 import queries.__main__
 import viz.__main__
 from lake.catalog import LakeError, build_catalog
+from lake.cli import OneLineParser
 from lake.schema import lake_root
 from queries.install import install
 
@@ -65,8 +66,12 @@ def catalog(lake: str | None, as_of: int | None = None) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = ["collect", "catalog", *PASS_THROUGH]
+    if argv[:1] in (["-h"], ["--help"]):
+        print(__doc__.strip())
+        return 0
     if not argv or argv[0] not in commands:
-        print(f"error: a command is needed: one of {', '.join(commands)}", file=sys.stderr)
+        given = "a command is needed" if not argv else f"unknown command {argv[0]!r}"
+        print(f"error: {given}: one of {', '.join(commands)}", file=sys.stderr)
         return USAGE_ERROR
     command, rest = argv[0], argv[1:]
     if command == "collect":
@@ -76,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
             return code
         return catalog(_lake_of(rest)) or code
     if command == "catalog":
-        parser = argparse.ArgumentParser(prog="ringlake catalog", description=catalog.__doc__)
+        parser = OneLineParser(prog="ringlake catalog", description=catalog.__doc__)
         parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
         parser.add_argument("--as-of", type=int, help="pin the catalog to this table version")
         args = parser.parse_args(rest)

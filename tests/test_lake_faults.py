@@ -399,7 +399,7 @@ BAD_INPUTS = [
     ("lake", ["sql", "--lake", "{empty}", "select 1"], "no catalog", 2),
     ("lake", ["sql", "--lake", "{file}", "select 1"], "a file, not a lake folder", 2),
     ("lake", ["shell", "--lake", "{missing}"], "no catalog", 2),
-    ("lake", [], "required", 2),
+    ("lake", [], "a command is needed: one of check, catalog, sql, shell", 2),
     ("lake", ["chek"], "invalid choice", 2),
     ("lake", ["check", "--bogus"], "unrecognized arguments", 2),
     ("lake", ["sql"], "required: query", 2),

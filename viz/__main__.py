@@ -9,20 +9,21 @@ import time
 from pathlib import Path
 
 from lake.catalog import connect
+from lake.cli import OneLineParser
 from lake.schema import PHASES, lake_root
-
-
-class _Parser(argparse.ArgumentParser):
-    """Usage errors in one line naming what is allowed, exit code 2, like every other bad input."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"error: {message} (see {self.prog} --help)\n")
 
 
 def _bad_input(message: str) -> SystemExit:
     """One line on stderr, exit code 2 (raise it)."""
-    print(message, file=sys.stderr)
+    print(f"error: {message}", file=sys.stderr)
     return SystemExit(2)
+
+
+def _port(value: str) -> int:
+    """A TCP port number for --web-port."""
+    if not value.isdigit() or not 1 <= int(value) <= 65535:
+        raise argparse.ArgumentTypeError(f"{value!r}: a port number from 1 to 65535")
+    return int(value)
 
 
 def _default_run(con, lake: Path) -> str:
@@ -112,7 +113,7 @@ def cmd_columns(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _Parser(prog="python -m viz", description=__doc__)
+    parser = OneLineParser(prog="python -m viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     report = sub.add_parser("report", help="one offline HTML report per run")
@@ -137,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     replay.add_argument("--lake", help="lake root (default $RINGLAKE_LAKE, else data/lake)")
     replay.add_argument("--run", help="run name (default: the lake's only run)")
     replay.add_argument(
-        "--phase", default="eval", choices=PHASES, help="baseline, train or eval (default eval)"
+        "--phase", default="eval", choices=PHASES, help=f"{', '.join(PHASES)} (default eval)"
     )
     replay.add_argument("--scenario", help="e.g. d40_av75 (default: the phase's first scenario)")
     replay.add_argument("--episode", type=int, default=0, help="episode number (default 0)")
@@ -145,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     replay.add_argument(
         "--serve", action="store_true", help="then host Rerun's web viewer with it, on this machine"
     )
-    replay.add_argument("--web-port", type=int, default=9090, help="web viewer port for --serve")
+    replay.add_argument("--web-port", type=_port, default=9090, help="web viewer port for --serve")
     replay.set_defaults(func=cmd_replay)
 
     columns = sub.add_parser("columns", help="the column dictionary as Markdown (docs/columns.md)")

@@ -1,0 +1,58 @@
+"""The argument parser every ringlake command line uses: a misuse is one line naming what is
+allowed, on stderr, with exit code 2 (argparse's own errors print the whole usage first).
+
+It lives in `lake` because every package may import `lake` (which imports nothing of ours), so
+`collect`, `lake`, `queries`, `viz` and `ringlake` share it instead of each keeping a copy.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from typing import NoReturn
+
+USAGE_ERROR = 2
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """`argparse.ArgumentParser` whose errors are one line (its subparsers are of its class,
+    argparse's default)."""
+
+    def error(self, message: str) -> NoReturn:
+        for commands in self._commands():
+            if message.startswith("the following arguments are required") and (
+                commands.dest in message.split(":", 1)[1].replace(",", " ").split()
+            ):
+                message = f"a command is needed: one of {', '.join(commands.choices)}"
+        self.exit(USAGE_ERROR, f"error: {message} (see {self.prog} --help)\n")
+
+    def parse_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> argparse.Namespace:
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:  # name the options of the (sub)command the arguments were given to
+            parser = self._chosen(parsed)
+            parser.error(
+                f"unrecognized arguments: {' '.join(extras)}; {parser.prog} takes "
+                + (", ".join(parser.options()) or "no options")
+            )
+        return parsed
+
+    def options(self) -> list[str]:
+        """The long form of each option but --help."""
+        return [
+            max(action.option_strings, key=len)
+            for action in self._actions
+            if action.option_strings and not isinstance(action, argparse._HelpAction)
+        ]
+
+    def _commands(self) -> list[argparse._SubParsersAction]:
+        return [a for a in self._actions if isinstance(a, argparse._SubParsersAction)]
+
+    def _chosen(self, parsed: argparse.Namespace) -> OneLineParser:
+        """The innermost (sub)parser that `parsed` went through."""
+        for commands in self._commands():
+            sub = commands.choices.get(getattr(parsed, commands.dest, None))
+            if isinstance(sub, OneLineParser):
+                return sub._chosen(parsed)
+        return self
