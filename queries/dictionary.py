@@ -23,6 +23,7 @@ import duckdb
 from lake.catalog import view_sql
 from queries.install import DEFAULTS, MANIFEST, SQL_DIR, install, sql_files
 
+# the folders of queries/sql/ in the manifest's order, then the tables materialised by install
 GROUPS = ("staging", "metrics", "game", "tests", "materialised")
 
 
@@ -36,7 +37,7 @@ class Parameter:
 class Relation:
     name: str
     kind: str  # "macro", "view" or "table"
-    group: str  # one of GROUPS: the folder of its .sql file, or "materialised" (no file)
+    group: str  # the folder of its .sql file (GROUPS gives the order), or "materialised"
     parameters: tuple[Parameter, ...]
     columns: tuple[tuple[str, str], ...]  # (name, DuckDB type) in output order
     about: str
@@ -188,7 +189,8 @@ def describe(
                 source=str(path.relative_to(root)) if path is not None else None,
             )
         )
-    return sorted(out, key=lambda r: (GROUPS.index(r.group), order.get(r.name, len(order)), r.name))
+    groups = list(GROUPS) + sorted({r.group for r in out} - set(GROUPS))  # a new folder: last
+    return sorted(out, key=lambda r: (groups.index(r.group), order.get(r.name, len(order)), r.name))
 
 
 def relations() -> list[Relation]:

@@ -6,8 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import duckdb
+import polars as pl
 import pytest
 from conftest import ROOT, run_cli
+from polars.testing import assert_frame_equal
 
 from lake.catalog import connect, view_sql
 from lake.schema import COLUMNS, PARTITION_KEYS, PARTITIONS, RUNS, SCHEMAS
@@ -88,16 +90,17 @@ def test_the_defaults_shown_are_the_ones_duckdb_applies(
     smoke_lake: Path, name: str, required: str
 ) -> None:
     """Calling a macro with every default spelled out as the page shows it gives the rows of
-    calling it without them."""
+    calling it without them (floats to 1e-9: DuckDB's parallel sums are not bit-for-bit the same
+    from one run of a query to the next)."""
     (relation,) = [r for r in relations() if r.name == name]
     shown = [f"{p.name} := {p.default}" for p in relation.parameters if p.default is not None]
     assert shown
     implicit = f"select * from {name}({required})"
     explicit = f"select * from {name}({', '.join(filter(None, [required, *shown]))})"
     with connect(smoke_lake) as con:
-        n = con.execute(f"select count(*) from ({implicit})").fetchone()[0]
-        differ = con.execute(
-            f"select count(*) from (({implicit}) except all ({explicit})) "
-            f"union all select count(*) from (({explicit}) except all ({implicit}))"
-        ).fetchall()
-    assert n > 0 and differ == [(0,), (0,)], (n, differ)
+        got = [pl.from_arrow(con.sql(q).to_arrow_table()) for q in (implicit, explicit)]
+    keys = [c for c, t in got[0].schema.items() if not t.is_float()]
+    order = keys + [c for c in got[0].columns if c not in keys]
+    implicit_rows, explicit_rows = (g.sort(order, nulls_last=True) for g in got)
+    assert len(implicit_rows) > 0
+    assert_frame_equal(implicit_rows, explicit_rows, rel_tol=1e-9, abs_tol=1e-9)

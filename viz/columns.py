@@ -176,11 +176,12 @@ def _relation(r: Relation) -> str:
 def relations_markdown(described: list[Relation]) -> str:
     """The page's part on the relations, grouped as `queries/sql/` is."""
     parts = [RELATIONS_INTRO]
-    for group, title in GROUP_TITLES.items():
+    groups = dict.fromkeys(r.group for r in described)  # in the order `described` has them
+    for group in groups:
         members = [r for r in described if r.group == group]
-        if members:
-            parts.append(f"\n### {title}\n\n")
-            parts.append("\n".join(_relation(r) for r in members))
+        title = GROUP_TITLES.get(group, f"`queries/sql/{group}/`")
+        parts.append(f"\n### {title}\n\n")
+        parts.append("\n".join(_relation(r) for r in members))
     return "".join(parts)
 
 
