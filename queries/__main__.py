@@ -9,6 +9,7 @@ import shlex
 import sys
 from typing import Any
 
+from lake.cli import OneLineParser
 from queries import paper
 from queries.game.model import V0_TREATMENTS, default_game
 from queries.relations import fetch
@@ -72,46 +73,70 @@ def _pct(value: Any) -> str:
     return "-" if value is None else f"{100 * value:.0f} %"
 
 
+def _agrees(value: bool | None) -> str:
+    return "-" if value is None else "yes" if value else "NO"
+
+
 def _summary_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
+    """The run's figures beside the paper's; `agrees` applies the rule in `AGREEMENT`."""
     paper = s["paper"]
-    rows = [("figure", "ringlake", "paper", "unit")]
-    rows.append(("policy check: DQN vs keep / random", s["policy_check"]["status"], "-", ""))
+    rows = [("figure", "ringlake", "paper", "unit", "agrees")]
+    rows.append(("policy check: DQN vs keep and random", s["policy_check"]["status"], "-", "", "-"))
     p = s["pareto"]
+    both = p["min_tau"]["both"] if p["established"] else None
     rows.append(
         (
             f"Pareto verdict ({p['n_judged']} of {p['n_scenarios']} scenarios judged)",
             p["verdict"].split(":")[0],
             f"established at τ = {_pct(paper['pareto_min_tau']['both'])}",
             "",
+            _agrees(both is not None and both <= paper["pareto_min_tau"]["both"]),
         )
     )
     for key in ("HV", "AV", "both"):
+        ours = p["min_tau"][key] if p["established"] or key != "both" else None
         rows.append(
             (
-                f"smallest τ: {key} Pareto-efficient in every scenario",
-                _pct(p["min_tau"][key]) if p["established"] or key != "both" else "-",
+                f"smallest τ: {key if key != 'both' else 'both classes'} Pareto-efficient in "
+                "every scenario",
+                _pct(ours),
                 _pct(paper["pareto_min_tau"].get(key)),
                 "% below no-control speed",
+                _agrees(ours is not None and ours <= paper["pareto_min_tau"][key]),
             )
         )
     fit = s["lambda"] or {}
     lam = _fmt(fit.get("lam"), 4)
     if fit.get("note"):
         lam += f" ({fit['note']})"
-    rows.append(("lambda* (HVs' share of the surplus)", lam, _fmt(paper["lambda"], 4), "fraction"))
     rows.append(
-        ("lambda fit: loss L(lambda*)", _fmt(fit.get("loss")), "-", fit.get("loss_unit", ""))
+        (
+            "lambda* (HVs' share of the surplus), game model fit",
+            lam,
+            _fmt(paper["lambda"], 4),
+            "fraction",
+            _agrees(
+                None
+                if fit.get("lam") is None
+                else abs(fit["lam"] - paper["lambda"]) <= 0.1 and not fit.get("note")
+            ),
+        )
+    )
+    rows.append(
+        ("lambda fit: loss L(lambda*)", _fmt(fit.get("loss")), "-", fit.get("loss_unit", ""), "-")
     )
     for key, name, i in (("hv", "HV", 0), ("av", "AV", 1), ("weighted", "weighted", 2)):
+        mae = fit.get(f"mae_{key}_mph")
         rows.append(
             (
-                f"MAE {name} speed (lambda fit)",
-                f"{_fmt(fit.get(f'mae_{key}_mph'), 2)}" if fit else "-",
+                f"MAE {name} speed, game model at lambda* vs simulation",
+                _fmt(mae, 2),
                 _fmt(paper["mae"][i], 2),
                 f"{paper['mae_unit']} (ours: {_fmt(fit.get(f'mae_{key}_mps'), 2)} m/s)",
+                _agrees(None if mae is None else mae <= paper["mae"][i]),
             )
         )
-    rows.append(("density pairs fitted", _fmt(fit.get("pairs")), "-", "pairs"))
+    rows.append(("density pairs fitted", _fmt(fit.get("pairs")), "-", "pairs", "-"))
     for share, g in s["max_flow_gain_vph_lane"].items():
         rows.append(
             (
@@ -119,6 +144,7 @@ def _summary_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
                 f"{_fmt(g['sim_binned'], 0)} / {_fmt(g['sim_raw'], 0)}",
                 _fmt(g["paper"], 0),
                 "veh/h/lane",
+                _agrees(None if g["sim_binned"] is None else g["sim_binned"] > 0),
             )
         )
         rows.append(
@@ -127,6 +153,7 @@ def _summary_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
                 _fmt(g["model"], 0),
                 "-",
                 "veh/h/lane",
+                "-",
             )
         )
     for name, r, ref in (
@@ -141,19 +168,63 @@ def _summary_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
             ("r", "Pearson r"),
             ("n", "points"),
         ):
+            agrees = None
+            if key == "slope" and r.get("slope") is not None:
+                agrees = r["slope"] > 0 and (r.get("p_value") or 1.0) < 0.05
             rows.append(
                 (
                     f"surplus ~ spatial gain, {name}: {key}",
                     _fmt(r.get(key)),
                     _fmt(ref.get(key)),
                     unit,
+                    _agrees(agrees),
                 )
             )
+    pooled = {r["cls"]: r for r in s["lane_changes"] if r["scenario"] == "ALL"}
+    for cls, fewer in (("AV", True), ("HV", False)):
+        r = pooled.get(cls)
+        rows.append(
+            (
+                f"lane changes per {cls} per episode, DRL / no control (Mann-Whitney p)",
+                "-"
+                if r is None
+                else f"{r['mean_eval']:.2f} / {r['mean_baseline']:.2f} (p = {_fmt(r['p_value'])})",
+                paper["lane_changes"][cls],
+                "changes per vehicle per episode after loading",
+                _agrees(
+                    None
+                    if r is None
+                    else r["significant"] and (r["mean_eval"] < r["mean_baseline"]) == fewer
+                ),
+            )
+        )
     for c in s["idm_check"]:
         rows.append(
-            (f"IDM u(k) vs single-class cells, {c['cls']} MAE", _fmt(c["mae_mps"]), "-", "m/s")
+            (
+                f"IDM u(k) vs single-class cells, {c['cls']} MAE",
+                _fmt(c["mae_mps"]),
+                "-",
+                "m/s",
+                "-",
+            )
         )
     return rows
+
+
+AGREEMENT = (
+    "agrees: the Pareto verdict and smallest τ when ringlake's τ is at most the paper's; λ* when "
+    "within 0.1 of the paper's and not on a bound; an MAE when at most the paper's; a max-flow "
+    "gain when positive; the surplus slope when positive with p < 0.05; lane changes when the "
+    "difference goes the paper's way with p < 0.05"
+)
+
+
+def _diff(values: dict[str, Any], name: str) -> str:
+    """`name`_diff ± its paired standard error, as 'd ± se'."""
+    d, se = values.get(f"{name}_diff"), values.get(f"{name}_diff_se")
+    if d is None:
+        return "-"
+    return f"{d:+,.0f}" + (f" ± {se:,.0f}" if se is not None else "")
 
 
 def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
@@ -164,22 +235,32 @@ def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
             "AV / HV speed DRL/no control",
             "smallest τ HV / AV / both",
             "eval cells (lambda fit)",
-            "baseline cells",
             "policy check",
+            "AV reward DQN - keep / DQN - random (± se)",
+            "LC per AV / HV, DRL (no control)",
+            "training curve flat at the end (episode)",
         )
     ]
     cells = s["cells_per_scenario"]
     policy = {p["scenario"]: p for p in s["policy_check"]["scenarios"]}
+    lane = {(r["scenario"], r["cls"]): r for r in s["lane_changes"]}
+    flat = {c["scenario"]: c for c in s["convergence"]}
     for p in s["pareto"]["scenarios"]:
         sc = p["scenario"]
         c = policy.get(sc, {})
-        check = (
-            "not checked"
-            if not c.get("checked")
-            else "FAILED: not above keep"
-            if c["dqn_beats_keep"] is False
-            else "beats keep"
+        check = {
+            "failed": "FAILED",
+            "passed": "beats keep and random",
+            "same as keep": "same as keep (no lane change)",
+        }.get(c.get("status"), "not checked")
+        values = c.get("values", {})
+        lc = " / ".join(
+            "-"
+            if (r := lane.get((sc, cls))) is None
+            else f"{r['mean_eval']:.2f} ({r['mean_baseline']:.2f})"
+            for cls in ("AV", "HV")
         )
+        conv = flat.get(sc)
         rows.append(
             (
                 sc,
@@ -189,8 +270,16 @@ def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
                 if p["judged"]
                 else "not judged",
                 _fmt(cells["eval"].get(sc, 0)),
-                _fmt(cells["baseline"].get(sc, 0)),
                 check,
+                f"{_diff(values, 'keep')} / {_diff(values, 'random')}",
+                lc,
+                "-"
+                if conv is None
+                else (
+                    f"yes ({conv['converged_at']} of {conv['episodes']})"
+                    if conv["flat_at_end"]
+                    else f"no (last/previous {_fmt(conv['end_ratio'])})"
+                ),
             )
         )
     return rows
@@ -226,6 +315,20 @@ def _notes(s: dict[str, Any]) -> list[str]:
         "the paper's MAEs carry no unit in its text; every speed it states is in mph, so they "
         "are read as mph"
     )
+    out.append(AGREEMENT)
+    out.append(
+        "policy check: the mean AV reward per episode of the greedy DQN against keep and random "
+        "on the same evaluation seeds; ± is the standard error of the per-seed paired "
+        "differences; the check fails where the DQN earns no more than either"
+    )
+    if s["convergence"]:
+        c = s["convergence"][0]
+        out.append(
+            "training curve flat: the mean total AV reward of the last "
+            f"{c['window_episodes']} training episodes (10 % after the warm-up) within 2 % of "
+            "the previous ones'; (episode) is the first from which it stays flat. A flat curve "
+            "says training stopped changing, not that it learned: the policy check judges that"
+        )
     return out
 
 
@@ -319,7 +422,7 @@ def summary_command(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m queries", description="ringlake queries")
+    parser = OneLineParser(prog="python -m queries", description="ringlake queries")
     sub = parser.add_subparsers(dest="command", required=True)
 
     summary = sub.add_parser("summary", help="the game benchmark's headline figures for a run")

@@ -19,3 +19,6 @@ MAE_MPS = MAE_MPH
 MAX_FLOW_GAIN_VPH_LANE = {25: 90.0, 50: 130.0, 75: 98.0}
 PARETO_MIN_TAU = {"HV": 0.01, "AV": 0.04, "both": 0.04}  # AV: implied by HV and both
 SURPLUS_VS_GAIN = {"slope": 2.34, "intercept": 3.18, "p_value": 0.0, "r": 0.53}
+# Lane changes per vehicle, DRL against no control (its Figure of lane-change frequency): the
+# paper reports the direction and "significant differences" for both classes, no numbers.
+LANE_CHANGES = {"AV": "fewer under DRL, significant", "HV": "more under DRL, significant"}

@@ -45,11 +45,18 @@ def lane_change_significance(
     for run, phase, scenario, cls, n in zip(
         freq["run"], freq["phase"], freq["scenario"], freq["cls"], freq["lane_changes"], strict=True
     ):
-        if phase not in ("eval", "baseline"):
-            continue
-        for s in (scenario, "ALL"):
-            for c in (cls, "ALL"):
-                samples[(run, s, c, phase)].append(n)
+        if phase in ("eval", "baseline"):
+            samples[(run, scenario, cls, phase)].append(n)
+    # pooled over the scenarios with both phases only (not, e.g., baseline-only IDM rings)
+    paired = {
+        (run, scenario)
+        for run, scenario, _, phase in samples
+        if phase == "eval" and any(k[:2] == (run, scenario) and k[3] == "baseline" for k in samples)
+    }
+    for (run, scenario, cls, phase), values in list(samples.items()):
+        if (run, scenario) in paired:
+            for s, c in ((scenario, "ALL"), ("ALL", cls), ("ALL", "ALL")):
+                samples[(run, s, c, phase)].extend(values)
     records = []
     for run, scenario, cls in sorted({key[:3] for key in samples}):
         ev = np.asarray(samples.get((run, scenario, cls, "eval"), []), dtype=float)

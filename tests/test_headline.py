@@ -111,7 +111,8 @@ def test_a_dqn_below_keep_is_a_failed_training(tmp_path: Path) -> None:
     text = _summary(hand.root)
     first = text.splitlines()[0]
     assert first.startswith("FAILED:") and SETTLES in first and NEVER not in first
-    assert "FAILED: not above keep" in text  # the per-scenario table
+    row = next(line for line in text.splitlines() if line.startswith(SETTLES))
+    assert "FAILED" in row  # the per-scenario table
     s = json.loads(_summary(hand.root, "--json"))
     assert s["policy_check"]["status"] == "failed"
     got = {x["scenario"]: x for x in s["policy_check"]["scenarios"]}
@@ -138,10 +139,37 @@ def test_the_policy_check_is_passed_only_where_every_scenario_was_checked() -> N
     below_random = rows.with_columns(
         pl.lit(True).alias("dqn_beats_keep"), pl.Series("dqn_beats_random", [True, False])
     )
-    assert policy_verdict(below_random, [SETTLES, NEVER])["line"].endswith(
-        f"not above random either in {NEVER}"
+    lost = policy_verdict(below_random, [SETTLES, NEVER])  # it must beat random too
+    assert lost["status"] == "failed"
+    assert lost["line"] == (
+        "FAILED: training: the DQN's AVs earn no more reward than under random lane changes "
+        f"in {NEVER}"
     )
     assert policy_verdict(None, [SETTLES])["status"] == "not checked"
+
+
+def test_a_dqn_that_never_changed_lane_is_neither_passed_nor_failed() -> None:
+    """Where no change was ever possible the DQN's episodes are keep's, hash for hash: equal
+    rewards, which is not a failed training, nor a learned one."""
+    rows = pl.DataFrame(
+        {
+            "run": [RUN, RUN],
+            "scenario": [SETTLES, NEVER],
+            "dqn_beats_keep": [True, False],
+            "dqn_beats_random": [True, False],
+            "same_as_keep": [False, True],
+        }
+    )
+    v = policy_verdict(rows, [SETTLES, NEVER])
+    assert v["status"] == "passed"
+    assert [p["status"] for p in v["scenarios"]] == ["passed", "same as keep"]
+    assert v["line"] == (
+        f"the DQN's AVs earn more reward than under keep and under random in {SETTLES}; in "
+        f"{NEVER} the DQN's AVs never changed lane (its episodes are keep's, hash for hash): "
+        "nothing learned to judge there"
+    )
+    only_same = policy_verdict(rows.filter(pl.col("scenario") == NEVER), [NEVER])
+    assert only_same["status"] == "not checked"
 
 
 R1, R2 = (a.ravel() for a in np.meshgrid(np.arange(1.0, 41.0), np.arange(1.0, 41.0)))
@@ -167,14 +195,16 @@ def test_lambda_on_a_bound_is_flagged_and_an_interior_one_is_not(tmp_path: Path)
     with hand.connect() as con:
         b = benchmark(con, RUN)
     rows = {r[0]: r for r in _summary_rows(headline(dataclasses.replace(b, fit=fit)))}
-    assert rows["lambda* (HVs' share of the surplus)"][1] == (
+    assert rows["lambda* (HVs' share of the surplus), game model fit"][1] == (
         "1.0000 (on the bound: the fit did not find an interior minimum)"
     )
     assert rows["lambda fit: loss L(lambda*)"][3] == "(m/s)^2"
-    assert rows["MAE HV speed (lambda fit)"][2:] == (
+    assert rows["MAE HV speed, game model at lambda* vs simulation"][2:4] == (
         "3.50",
         f"mph (ours: {fit.mae_hv_mps:.2f} m/s)",
     )
+    # a λ on the bound never agrees with the paper's
+    assert rows["lambda* (HVs' share of the surplus), game model fit"][4] == "NO"
 
 
 def test_the_episode_level_regression_has_one_point_per_episode() -> None:

@@ -46,8 +46,10 @@ from queries.game.fit import (
 )
 from queries.game.model import Game, V0Treatment
 from queries.relations import catalog_relations, fetch
+from queries.significance import lane_change_significance
 
 POLICY_RELATION = "policy_check"  # per run and scenario: mean AV reward per episode by policy
+CONVERGENCE_RELATION = "convergence"  # per run and scenario: when the training curve flattened
 NOT_CHECKED = "not checked: no keep/random episodes"
 WINDOW_TEXT = {
     "equilibrium": "Edie cells inside each episode's equilibrium window (the 600 s after it first "
@@ -79,6 +81,8 @@ class Benchmark:
     scenarios: list[str]  # the run's mixed-traffic scenarios (0 < AV share < 100 %)
     episodes: pl.DataFrame  # per phase and scenario: committed episodes (`n`)
     policy: pl.DataFrame | None  # the run's `policy_check` rows; None: no such relation
+    lane_changes: list[dict[str, Any]]  # DRL vs no control per scenario and class (+ "ALL")
+    convergence: pl.DataFrame | None  # the run's `convergence` rows; None: no such relation
     idm_points: pl.DataFrame
     window: str
     surplus_level: str
@@ -148,6 +152,8 @@ def benchmark(
         scenarios=_mixed_scenarios(con, run),
         episodes=_episode_counts(con, run),
         policy=_policy_rows(con, run),
+        lane_changes=[r for r in lane_change_significance(con) if r["run"] == run],
+        convergence=_relation_rows(con, CONVERGENCE_RELATION, run),
         idm_points=idm_points(game, idm_cells),
         window=window,
         surplus_level=surplus_level,
@@ -180,9 +186,14 @@ def _policy_rows(con: duckdb.DuckDBPyConnection, run: str) -> pl.DataFrame | Non
     """The run's rows of `policy_check` (per scenario: the mean AV reward per episode under eval,
     keep and random, and the booleans `dqn_beats_keep`, `dqn_beats_random`; null where a policy
     has no episodes), or None where the catalog has no such relation."""
-    if POLICY_RELATION not in catalog_relations(con):
+    return _relation_rows(con, POLICY_RELATION, run)
+
+
+def _relation_rows(con: duckdb.DuckDBPyConnection, name: str, run: str) -> pl.DataFrame | None:
+    """The run's rows of relation `name`, or None where the catalog has no such relation."""
+    if name not in catalog_relations(con):
         return None
-    return pl.from_arrow(fetch(con, POLICY_RELATION, run=run))
+    return pl.from_arrow(fetch(con, name, run=run))
 
 
 def pareto_verdict(rows: pl.DataFrame, scenarios: Sequence[str]) -> dict[str, Any]:
@@ -287,9 +298,12 @@ def episode_regression(surplus: pl.DataFrame) -> Regression | None:
 
 
 def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[str, Any]:
-    """The trained DQN against the comparators in every scenario of `scenarios`: "failed" when
-    its AVs earn no more reward than under `keep` in any scenario (it must beat it), "passed"
-    only when every scenario was checked, else "not checked" (never an unmeasured success)."""
+    """The trained DQN against the comparators in every scenario of `scenarios`. It must earn
+    its AVs more reward than both `keep` and `random` (mean AV reward per episode): "failed"
+    when it does not in any scenario, "passed" only when every scenario was checked and none
+    failed, else "not checked" (never an unmeasured success). A scenario whose eval episodes
+    are keep's, hash for hash (`same_as_keep`: the DQN's AVs never changed lane), neither
+    passes nor fails: nothing was learned there to judge, and the line says so."""
     per = []
     names = list(scenarios) + sorted(
         set(rows["scenario"].to_list() if rows is not None else []) - set(scenarios)
@@ -298,25 +312,54 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
         r = rows.filter(pl.col("scenario") == scenario) if rows is not None else None
         row = r.row(0, named=True) if r is not None and not r.is_empty() else {}
         beats_keep, beats_random = row.get("dqn_beats_keep"), row.get("dqn_beats_random")
-        rewards = {k: v for k, v in row.items() if k not in ("run", "scenario", "phase")}
+        same = bool(row.get("same_as_keep"))
+        if beats_keep is None:
+            status = "not checked"
+        elif same:
+            status = "same as keep"
+        elif beats_keep and beats_random is not False:
+            status = "passed"
+        else:
+            status = "failed"
+        values = {k: v for k, v in row.items() if k not in ("run", "scenario", "phase")}
         per.append(
             {
                 "scenario": scenario,
+                "status": status,
                 "checked": beats_keep is not None,
                 "dqn_beats_keep": beats_keep,
                 "dqn_beats_random": beats_random,
-                "values": rewards,
+                "same_as_keep": same,
+                "values": values,
             }
         )
-    failed = [p["scenario"] for p in per if p["dqn_beats_keep"] is False]
-    unchecked = [p["scenario"] for p in per if not p["checked"]]
-    below_random = [p["scenario"] for p in per if p["dqn_beats_random"] is False]
-    random_note = f"; not above random either in {', '.join(below_random)}" if below_random else ""
+
+    def having(status: str) -> list[str]:
+        return [p["scenario"] for p in per if p["status"] == status]
+
+    failed, unchecked, same = having("failed"), having("not checked"), having("same as keep")
+    passed = having("passed")
+    below_keep = [p["scenario"] for p in per if p["status"] == "failed" and not p["dqn_beats_keep"]]
+    below_random = [
+        p["scenario"] for p in per if p["status"] == "failed" and p["dqn_beats_random"] is False
+    ]
+    same_note = (
+        f"; in {', '.join(same)} the DQN's AVs never changed lane (its episodes are keep's, "
+        "hash for hash): nothing learned to judge there"
+        if same
+        else ""
+    )
     if failed:
         status = "failed"
+        parts = []
+        if below_keep:
+            parts.append(f"than under keep (never change lane) in {', '.join(below_keep)}")
+        if below_random:
+            parts.append(f"than under random lane changes in {', '.join(below_random)}")
         line = (
-            "FAILED: training: the DQN's AVs earn no more reward than under keep (never change "
-            f"lane) in {', '.join(failed)}{random_note}"
+            "FAILED: training: the DQN's AVs earn no more reward "
+            + "; and no more ".join(parts)
+            + same_note
         )
     elif rows is None:
         status, line = "not checked", f"{NOT_CHECKED} (the catalog has no {POLICY_RELATION})"
@@ -324,11 +367,15 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
         status, line = "not checked", "not checked: the run has no scenario to check"
     elif unchecked:
         status, line = "not checked", f"{NOT_CHECKED} in {', '.join(unchecked)}"
+    elif not passed:
+        status = "not checked"
+        line = "not checked: the DQN's AVs never changed lane in any scenario" + same_note
     else:
         status = "passed"
         line = (
-            f"the DQN's AVs earn more reward than under keep in all {len(per)} scenarios"
-            + random_note
+            "the DQN's AVs earn more reward than under keep and under random in "
+            + (f"all {len(per)} scenarios" if len(passed) == len(per) else ", ".join(passed))
+            + same_note
         )
     return {"status": status, "line": line, "scenarios": per}
 
@@ -402,7 +449,12 @@ def headline(b: Benchmark) -> dict[str, Any]:
             "scaling_b": list(b.game.b),
             "cells": {p: int((b.cells["phase"] == p).sum()) for p in ("eval", "baseline")},
             "cells_per_scenario": _contributions(b),
-            "policy_check": policy_verdict(b.policy, eval_scenarios or b.scenarios),
+            "policy_check": policy_verdict(
+                None
+                if b.policy is None
+                else b.policy.filter(pl.col("scenario").is_in(b.scenarios)),
+                eval_scenarios or b.scenarios,
+            ),
             "lambda": lam,
             "max_flow_gain_vph_lane": gains,
             "pareto": pareto,
@@ -414,6 +466,8 @@ def headline(b: Benchmark) -> dict[str, Any]:
             "surplus_vs_gain": cell_reg,
             "surplus_vs_gain_episodes": episodes.to_dict() if episodes is not None else None,
             "idm_check": b.idm.to_dicts(),
+            "lane_changes": b.lane_changes,
+            "convergence": b.convergence.to_dicts() if b.convergence is not None else [],
             "paper": {
                 "lambda": paper.LAMBDA,
                 "mae": [paper.MAE_MPH["HV"], paper.MAE_MPH["AV"], paper.MAE_MPH["weighted"]],
@@ -423,6 +477,7 @@ def headline(b: Benchmark) -> dict[str, Any]:
                 },
                 "pareto_min_tau": paper.PARETO_MIN_TAU,
                 "surplus_vs_gain": paper.SURPLUS_VS_GAIN,
+                "lane_changes": paper.LANE_CHANGES,
             },
         }
     )

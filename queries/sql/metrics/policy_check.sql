@@ -5,8 +5,11 @@
 -- the AVs and the steps at t >= from_s, by default the run's `sim.loading_s` from `config`; the
 -- baseline has no reward), and the mean AV and HV speeds over the same vehicle-steps (the
 -- baseline's too). `dqn_beats_keep` / `dqn_beats_random`: the eval mean above the comparator's
--- (`keep_diff` / `random_diff`: eval minus comparator); null where either phase is missing. A
--- plain comparison of means, so on few seeds it is within noise where the policies nearly agree.
+-- (`keep_diff` / `random_diff`: eval minus comparator, with `keep_diff_se` / `random_diff_se`
+-- the standard error of the mean of the per-seed paired differences, eval episode e against
+-- the comparator's episode e on the same seed); null where either phase is missing.
+-- `same_as_keep`: every eval episode has its keep twin's steps hash, so the DQN's AVs behaved
+-- exactly as under keep (no lane change was ever possible, or the policy never took one).
 create or replace macro policy_check(from_s := null) as table
 with per_episode as (
     select
@@ -40,6 +43,40 @@ per_phase as (
     group by run, phase, scenario
 ),
 
+paired as (
+    -- the eval episode against each comparator's episode on the same seed (same number)
+    select
+        d.run,
+        d.scenario,
+        c.phase as comparator,
+        stddev_samp(d.av_reward - c.av_reward) / sqrt(count(*)) as diff_se
+    from per_episode as d
+    inner join per_episode as c
+        on
+            d.run = c.run
+            and d.scenario = c.scenario
+            and d.episode = c.episode
+            and c.phase in ('keep', 'random')
+    where d.phase = 'eval'
+    group by d.run, d.scenario, c.phase
+),
+
+twins as (
+    select
+        d.run,
+        d.scenario,
+        bool_and(d.steps_sha256 = k.steps_sha256) as same_as_keep
+    from episodes as d
+    inner join episodes as k
+        on
+            d.run = k.run
+            and d.scenario = k.scenario
+            and d.episode = k.episode
+            and k.phase = 'keep'
+    where d.phase = 'eval'
+    group by d.run, d.scenario
+),
+
 wide as (
     select
         run,
@@ -65,12 +102,20 @@ wide as (
 
 final as (
     select
-        *,
-        av_reward_eval - av_reward_keep as keep_diff,
-        av_reward_eval - av_reward_random as random_diff,
-        av_reward_eval > av_reward_keep as dqn_beats_keep,
-        av_reward_eval > av_reward_random as dqn_beats_random
-    from wide
+        w.*,
+        w.av_reward_eval - w.av_reward_keep as keep_diff,
+        pk.diff_se as keep_diff_se,
+        w.av_reward_eval - w.av_reward_random as random_diff,
+        pr.diff_se as random_diff_se,
+        w.av_reward_eval > w.av_reward_keep as dqn_beats_keep,
+        w.av_reward_eval > w.av_reward_random as dqn_beats_random,
+        t.same_as_keep
+    from wide as w
+    left join paired as pk
+        on w.run = pk.run and w.scenario = pk.scenario and pk.comparator = 'keep'
+    left join paired as pr
+        on w.run = pr.run and w.scenario = pr.scenario and pr.comparator = 'random'
+    left join twins as t on w.run = t.run and w.scenario = t.scenario
 )
 
 select * from final
