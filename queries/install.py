@@ -8,7 +8,7 @@ relation and nothing else, or one of the tables materialised here:
 - `units`: the unit factors of `queries.units`, bound into the `unit_factors` macro.
 - `<name>_defaults` for each name of `DEFAULTS`: the relation at its default parameters, for the
   baseline and eval phases (those the paper's analyses read), computed once when the catalog is
-  built from the relation `DEFAULTS` names (`<name>_from_steps()` or `<name>_from_lanes()`). The
+  built from the relation `DEFAULTS` names (`<name>_from_steps()` or `<name>_from_stats()`). The
   catalog is a snapshot of committed episodes, so the table cannot go stale; the train rows
   (about 99 % of a paper-scale lake, too many to compute at every build) and other parameters
   are computed from steps by `<name>`, which reads the table at the defaults and its source
@@ -25,16 +25,16 @@ from queries.units import SQL_FACTORS
 
 SQL_DIR = Path(__file__).resolve().parent / "sql"
 
-# The relations materialised at their default parameters for the baseline and eval phases, and
-# the relation each is computed from. Two of them read steps, one pass each: `step_lanes` (every
-# per-step feature, one row per step and lane) and `edie_cells`; the others derive from
-# `step_lanes` (their `_from_lanes` macros read `step_lanes()`, i.e. its table at the defaults).
+# The relations materialised at their default parameters for every phase but train, and the
+# relation each is computed from. Two of them read steps, one pass each: `step_stats` (every
+# per-step value, one row per step) and `edie_cells`; the others derive from `step_stats` (their
+# `_from_stats` macros read `step_stats()`, i.e. its table at the defaults).
 DEFAULTS = {
-    "step_lanes": "step_lanes_from_steps",
-    "step_counts": "step_counts_from_lanes",
-    "lane_change_freq": "lane_change_freq_from_lanes",
-    "platoon_links": "platoon_links_from_lanes",
-    "hellinger": "hellinger_from_lanes",
+    "step_stats": "step_stats_from_steps",
+    "step_counts": "step_counts_from_stats",
+    "lane_change_freq": "lane_change_freq_from_stats",
+    "platoon_links": "platoon_links_from_stats",
+    "hellinger": "hellinger_from_stats",
     "edie_cells": "edie_cells_from_steps",
 }
 
@@ -45,27 +45,27 @@ MANIFEST = (
     "units",
     "config",
     "step_features",
-    "step_lanes_from_steps",
-    "step_lanes_defaults",
-    "step_lanes",
-    "step_counts_from_lanes",
+    "step_stats_from_steps",
+    "step_stats_defaults",
+    "step_stats",
+    "step_counts_from_stats",
     "step_counts_defaults",
     "step_counts",
     # metrics
     "dispersion",
-    "lane_change_freq_from_lanes",
+    "lane_change_freq_from_stats",
     "lane_change_freq_defaults",
     "lane_change_freq",
     "lane_change_summary",
     "edie_cells_from_steps",
     "edie_cells_defaults",
     "edie_cells",
-    "platoon_links_from_lanes",
+    "platoon_links_from_stats",
     "platoon_links_defaults",
     "platoon_links",
     "platoon_members",
     "platoons",
-    "hellinger_from_lanes",
+    "hellinger_from_stats",
     "hellinger_defaults",
     "hellinger",
     "spatial_org",

@@ -723,7 +723,7 @@ def test_spatial_org_gain_against_the_baseline_twin(hand: HandLake) -> None:
 # relation (as called) -> (its table of baseline and eval rows, sort keys); the table is computed
 # from the relation install.DEFAULTS names
 MATERIALISED = {
-    "step_lanes()": ("step_lanes", "t, lane"),
+    "step_stats()": ("step_stats", "t"),
     "step_counts": ("step_counts", "t"),
     "hellinger()": ("hellinger", "t"),
     "edie_cells()": ("edie_cells", "section, t0_s, cls"),
@@ -758,9 +758,9 @@ def test_tables_hold_no_train_rows_and_train_rows_are_computed_from_steps(hand: 
             columns = ", ".join(con.sql(f"select * from {relation}").columns)
             keys = f"run, phase, scenario, episode, {order}"
             # the table against its computation, and the relation's train rows against theirs; the
-            # eval rows of a relation derived from step_lanes read its table, whose rows are checked
-            # against step_lanes_from_steps here too
-            source = "step_lanes_from_steps" if name == "step_lanes" else DEFAULTS[name]
+            # eval rows of a relation derived from step_stats read its table, whose rows are checked
+            # against step_stats_from_steps here too
+            source = DEFAULTS[name]
             for phase, got_from in (("train", relation), ("eval", table)):
                 got = rows_of(
                     con,

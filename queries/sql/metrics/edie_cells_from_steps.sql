@@ -33,6 +33,9 @@ row_sums as (
     -- k_first + crossed, and every section between is crossed whole (none at the paper's 250 m:
     -- a step moves a few metres). Each piece's length is least(x1_m, (k + 1) * dx_m) -
     -- greatest(x0_m, k * dx_m) and its time that length / d_m * step_s (step_s when d_m = 0).
+    -- `crossed` is a key, so the sums that only crossing steps use (s_per_m, last_*: meaningless
+    -- where nothing is crossed, and read only where something is) need no filter, which would
+    -- cost a selection per row each.
     select
         run,
         phase,
@@ -44,7 +47,7 @@ row_sums as (
         k_last - k_first as crossed,
         any_value(n_sections) as n_sections,
         count(*) as n_rows,
-        sum(step_s / d_m) filter (where k_last > k_first) as s_per_m,
+        sum(step_s / d_m) as s_per_m,
         sum(least(x1_m, (k_first + 1) * dx_m) - greatest(x0_m, k_first * dx_m)) as first_ttd_m,
         sum(
             case
@@ -54,10 +57,9 @@ row_sums as (
                 else step_s
             end
         ) as first_tts_s,
-        sum(least(x1_m, (k_last + 1) * dx_m) - greatest(x0_m, k_last * dx_m))
-            filter (where k_last > k_first) as last_ttd_m,
+        sum(least(x1_m, (k_last + 1) * dx_m) - greatest(x0_m, k_last * dx_m)) as last_ttd_m,
         sum((least(x1_m, (k_last + 1) * dx_m) - greatest(x0_m, k_last * dx_m)) / d_m * step_s)
-            filter (where k_last > k_first) as last_tts_s
+            as last_tts_s
     from (
         select
             *,

@@ -9,17 +9,18 @@
 -- plain comparison of means, so on few seeds it is within noise where the policies nearly agree.
 create or replace macro policy_check(from_s := null) as table
 with per_episode as (
+    -- from the per-step sums of `step_stats` (the comparator phases are in its table)
     select
         s.run,
         s.phase,
         s.scenario,
         s.episode,
-        sum(s.reward) filter (where s.cls = 'AV') as av_reward,
-        sum(s.speed_mps) filter (where s.cls = 'AV') as av_speed_sum,
-        count(*) filter (where s.cls = 'AV') as av_steps,
-        sum(s.speed_mps) filter (where s.cls = 'HV') as hv_speed_sum,
-        count(*) filter (where s.cls = 'HV') as hv_steps
-    from steps as s
+        sum(s.av_reward) as av_reward,
+        sum(s.av_speed_sum_mps) as av_speed_sum,
+        sum(s.n_av) as av_steps,
+        sum(s.hv_speed_sum_mps) as hv_speed_sum,
+        sum(s.n_hv) as hv_steps
+    from step_stats() as s
     inner join config as c on s.run = c.run
     where
         s.phase in ('baseline', 'eval', 'keep', 'random')

@@ -1,7 +1,7 @@
--- lane_change_freq_from_lanes: per vehicle per episode, the lane changes it completed from from_s
+-- lane_change_freq_from_stats: per vehicle per episode, the lane changes it completed from from_s
 -- on (default: the run's loading period `sim.loading_s`, which the paper leaves out; `config`),
--- from the lane changers of `step_lanes`; vehicles that never change lane count 0.
-create or replace macro lane_change_freq_from_lanes(from_s := null) as table
+-- from the lane changers of `step_stats`; vehicles that never change lane count 0.
+create or replace macro lane_change_freq_from_stats(from_s := null) as table
 with changes as (
     select
         l.run,
@@ -9,7 +9,7 @@ with changes as (
         l.scenario,
         l.episode,
         unnest(l.lane_changers) as veh
-    from step_lanes() as l
+    from step_stats() as l
     inner join config as c using (run)
     where l.t >= coalesce(from_s, c.loading_s)
 ),
