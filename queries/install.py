@@ -6,9 +6,10 @@ is one `.sql` file under `queries/sql/` (`staging/`, `metrics/`, `game/`, `tests
 relation and nothing else, or one of the tables materialised here:
 
 - `units`: the unit factors of `queries.units`, bound into the `unit_factors` macro.
-- `<name>_defaults` for each name of `DEFAULTS`: the relation at its default parameters, for the
-  baseline and eval phases (those the paper's analyses read), computed once when the catalog is
-  built from the relation `DEFAULTS` names (`<name>_from_steps()` or `<name>_from_stats()`). The
+- `<name>_defaults` for each name of `DEFAULTS`: the relation at its default parameters, for
+  every phase but train (the paper's analyses read baseline, eval and the comparators), from the
+  relation `DEFAULTS` names (`<name>_from_steps()` or `<name>_from_stats()`), computed once when
+  the catalog is built. The
   catalog is a snapshot of committed episodes, so the table cannot go stale; the train rows
   (about 99 % of a paper-scale lake, too many to compute at every build) and other parameters
   are computed from steps by `<name>`, which reads the table at the defaults and its source
@@ -25,16 +26,13 @@ from queries.units import SQL_FACTORS
 
 SQL_DIR = Path(__file__).resolve().parent / "sql"
 
-# The relations materialised at their default parameters for every phase but train, and the
-# relation each is computed from. Two of them read steps, one pass each: `step_stats` (every
-# per-step value, one row per step) and `edie_cells`; the others derive from `step_stats` (their
-# `_from_stats` macros read `step_stats()`, i.e. its table at the defaults).
+# The relations at their default parameters for every phase but train, and the relation each is
+# computed from, one pass over steps each: `step_stats` (every per-step value, one row per step;
+# `step_counts`, `platoon_links`, `hellinger` and `policy_check` select from it) and `edie_cells`;
+# and `lane_change_freq`, from `step_stats()` (i.e. its table at the defaults) and the vehicles.
 DEFAULTS = {
     "step_stats": "step_stats_from_steps",
-    "step_counts": "step_counts_from_stats",
     "lane_change_freq": "lane_change_freq_from_stats",
-    "platoon_links": "platoon_links_from_stats",
-    "hellinger": "hellinger_from_stats",
     "edie_cells": "edie_cells_from_steps",
 }
 
@@ -48,8 +46,6 @@ MANIFEST = (
     "step_stats_from_steps",
     "step_stats_defaults",
     "step_stats",
-    "step_counts_from_stats",
-    "step_counts_defaults",
     "step_counts",
     # metrics
     "dispersion",
@@ -60,13 +56,9 @@ MANIFEST = (
     "edie_cells_from_steps",
     "edie_cells_defaults",
     "edie_cells",
-    "platoon_links_from_stats",
-    "platoon_links_defaults",
     "platoon_links",
     "platoon_members",
     "platoons",
-    "hellinger_from_stats",
-    "hellinger_defaults",
     "hellinger",
     "spatial_org",
     "spatial_org_gain",

@@ -724,12 +724,11 @@ def test_spatial_org_gain_against_the_baseline_twin(hand: HandLake) -> None:
 # from the relation install.DEFAULTS names
 MATERIALISED = {
     "step_stats()": ("step_stats", "t"),
-    "step_counts": ("step_counts", "t"),
-    "hellinger()": ("hellinger", "t"),
     "edie_cells()": ("edie_cells", "section, t0_s, cls"),
     "lane_change_freq()": ("lane_change_freq", "veh"),
-    "platoon_links()": ("platoon_links", "t"),
 }
+# the relations that select from step_stats() and so read its table at the defaults
+FROM_STEP_STATS = ["step_counts", "hellinger()", "platoon_links()"]
 
 
 def test_every_default_table_is_tested() -> None:
@@ -779,7 +778,14 @@ def test_tables_hold_no_train_rows_and_train_rows_are_computed_from_steps(hand: 
 
 @pytest.mark.parametrize(
     "relation",
-    [*MATERIALISED, "platoons()", "spatial_org()", "equilibrium()", "lane_change_summary()"],
+    [
+        *MATERIALISED,
+        *FROM_STEP_STATS,
+        "platoons()",
+        "spatial_org()",
+        "equilibrium()",
+        "lane_change_summary()",
+    ],
 )
 def test_an_eval_query_reads_the_tables_and_no_steps(hand: HandLake, relation: str) -> None:
     # the branch that computes train rows from steps is dropped when the query is planned

@@ -1,13 +1,24 @@
--- hellinger: the AV/HV Hellinger distances per step (`hellinger_from_stats`, whose file says what
--- they mean), at any parameters. At the defaults, the baseline and eval rows come from
--- `hellinger_defaults`, computed once when the catalog is built (queries/install.py, DEFAULTS);
--- the train rows and other parameters from `hellinger_from_stats`. The second branch keeps exactly
--- what the table leaves out: a caller's `phase = 'eval'` contradicts its `phase = 'train'`, so the
--- planner drops it and an eval query reads no train file (a `phase in (...)` reaches the steps
--- scan too, but not every join inside: prefer equalities).
+-- hellinger: per time step, the Hellinger distance between the AV and HV
+-- distributions over lanes (h1) and over lanes x `cells` equal longitudinal cells of the ring (h2;
+-- the paper's 3 x 10), from `step_stats`. 0 = identically distributed (fully mixed), 1 = disjoint
+-- (fully separate).
+--
+-- With p, q the AV and HV shares of the cells, H^2 = 1/2 sum (sqrt p - sqrt q)^2 = 1 - sum sqrt(pq),
+-- so each distance is sqrt(1 - sum sqrt(n_av * n_hv) / sqrt(N_av * N_hv)) over per-cell counts.
+-- A vehicle's cell is that of its front bumper (`step_features`); null when a class is absent.
 create or replace macro hellinger(cells := 10) as table
-select * from hellinger_defaults
-where cells = 10
-union all
-select * from hellinger_from_stats(cells := cells)
-where not (cells = 10) or phase = 'train'
+with final as (
+    select
+        run,
+        phase,
+        scenario,
+        episode,
+        t,
+        n_av,
+        n_hv,
+        h1,
+        h2
+    from step_stats(cells := cells)
+)
+
+select * from final

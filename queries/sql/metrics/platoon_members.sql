@@ -1,7 +1,7 @@
 -- platoon_members: per time step, every AV in one of the paper's constant-time-headway (CTH)
 -- platoons (a vehicle of a closed ring around the ring road included), for replays that ring
 -- them: the followers and the leaders of the links of `step_features` that `step_stats` counts
--- (`platoon_links_from_stats` says what "linked" and "gap" mean); the parameters are the same. An
+-- (`platoon_links` says what "linked" and "gap" mean); the parameters are the same. An
 -- AV outside every platoon has no row.
 create or replace macro platoon_members(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
 with links as (

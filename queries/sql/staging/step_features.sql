@@ -3,7 +3,7 @@
 -- for a vehicle alone in its lane), the cell of its front bumper among `cells` equal longitudinal
 -- cells of the ring, and `linked`: an AV whose same-lane leader is an AV (the class of the
 -- episode's `vehicles` record) and whose gap to it is at most u * h_s + d0_m (u its speed; with
--- net_of_min_gap the gap less minGap; `platoon_links_from_stats` says why): a link of the
+-- net_of_min_gap the gap less minGap; `platoon_links` says why): a link of the
 -- paper's platoons.
 create or replace macro step_features(
     h_s := 1.0,

@@ -10,13 +10,13 @@
 --   squares (var = (sum x^2 - (sum x)^2 / N) / N: speeds and spacings are tens of metres, so
 --   the cancellation costs about 1e-12 of the variance; Welford's update per row costs a division);
 -- - `h1`, `h2`: the AV/HV Hellinger distances over lanes and over lanes x `cells` (what they mean:
---   `hellinger_from_stats`). Up to 16 cells, each lane's per-cell class counts are packed
+--   `hellinger`). Up to 16 cells, each lane's per-cell class counts are packed
 --   bits = 64 / cells bits a cell into one 128-bit sum, AVs in the low half, HVs in the high (an AV
 --   in cell k adds 2^(bits k), an HV 2^(64 + bits k)): one plain sum for both classes, which a
 --   lane unpacks once. A count that would not fit (64 / cells bits: 63 vehicles of a class in one
 --   cell at the paper's 10 cells) stops the query with an error. More than 16 cells are counted
 --   per cell from steps (`cell_counts`);
--- - `n_links`, `n_av_in_platoons`, `n_platoons`: the paper's platoons (`platoon_links_from_stats`
+-- - `n_links`, `n_av_in_platoons`, `n_platoons`: the paper's platoons (`platoon_links`
 --   says what they are). Each lane's leader relation is one cycle, so the links form paths and at
 --   most one closed ring per lane, and each path has one head (a leader of a link, not linked
 --   itself): with a lane's linked AVs and the leaders of its links as bit strings over the
