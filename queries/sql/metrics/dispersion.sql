@@ -6,17 +6,8 @@
 -- `step_counts`.
 create or replace macro dispersion() as table
 with final as (
-    select
-        run,
-        phase,
-        scenario,
-        episode,
-        t,
-        n_vehicles,
-        speed_mean_mps,
-        speed_sd,
-        spacing_mean_m,
-        spacing_sd
+    -- the counts' columns less the class counts and speed sums
+    select * exclude (n_av, n_hv, av_speed_sum_mps, hv_speed_sum_mps)
     from step_counts
 )
 
