@@ -9,7 +9,9 @@
 -- plain comparison of means, so on few seeds it is within noise where the policies nearly agree.
 create or replace macro policy_check(from_s := null) as table
 with per_episode as (
-    -- from the per-step sums of `step_stats` (the comparator phases are in its table)
+    -- from the per-step sums of `step_stats` at its defaults: its table holds every phase but
+    -- train, so reading the table itself spares the plan a train branch (which an `in` list on
+    -- phase does not remove, and whose vehicles join would read every vehicles file)
     select
         s.run,
         s.phase,
@@ -20,7 +22,7 @@ with per_episode as (
         sum(s.n_av) as av_steps,
         sum(s.hv_speed_sum_mps) as hv_speed_sum,
         sum(s.n_hv) as hv_steps
-    from step_stats() as s
+    from step_stats_defaults as s
     inner join config as c on s.run = c.run
     where
         s.phase in ('baseline', 'eval', 'keep', 'random')
