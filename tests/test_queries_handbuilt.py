@@ -727,13 +727,12 @@ def test_spatial_org_gain_against_the_baseline_twin(hand: HandLake) -> None:
 # relation (as called) -> (its table of baseline and eval rows, sort keys); the table is computed
 # from the relation install.DEFAULTS names
 MATERIALISED = {
-    "step_lanes()": ("step_lanes", "t, lane"),
-    "step_counts": ("step_counts", "t"),
-    "hellinger()": ("hellinger", "t"),
+    "step_stats()": ("step_stats", "t"),
     "edie_cells()": ("edie_cells", "section, t0_s, cls"),
     "lane_change_freq()": ("lane_change_freq", "veh"),
-    "platoon_links()": ("platoon_links", "t"),
 }
+# the relations that select from step_stats() and so read its table at the defaults
+FROM_STEP_STATS = ["step_counts", "hellinger()", "platoon_links()"]
 
 
 def test_every_default_table_is_tested() -> None:
@@ -762,9 +761,9 @@ def test_tables_hold_no_train_rows_and_train_rows_are_computed_from_steps(hand: 
             columns = ", ".join(con.sql(f"select * from {relation}").columns)
             keys = f"run, phase, scenario, episode, {order}"
             # the table against its computation, and the relation's train rows against theirs; the
-            # eval rows of a relation derived from step_lanes read its table, whose rows are checked
-            # against step_lanes_from_steps here too
-            source = "step_lanes_from_steps" if name == "step_lanes" else DEFAULTS[name]
+            # eval rows of a relation derived from step_stats read its table, whose rows are checked
+            # against step_stats_from_steps here too
+            source = DEFAULTS[name]
             for phase, got_from in (("train", relation), ("eval", table)):
                 got = rows_of(
                     con,
@@ -783,7 +782,14 @@ def test_tables_hold_no_train_rows_and_train_rows_are_computed_from_steps(hand: 
 
 @pytest.mark.parametrize(
     "relation",
-    [*MATERIALISED, "platoons()", "spatial_org()", "equilibrium()", "lane_change_summary()"],
+    [
+        *MATERIALISED,
+        *FROM_STEP_STATS,
+        "platoons()",
+        "spatial_org()",
+        "equilibrium()",
+        "lane_change_summary()",
+    ],
 )
 def test_an_eval_query_reads_the_tables_and_no_steps(hand: HandLake, relation: str) -> None:
     # the branch that computes train rows from steps is dropped when the query is planned

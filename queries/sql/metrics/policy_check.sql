@@ -12,17 +12,20 @@
 -- exactly as under keep (no lane change was ever possible, or the policy never took one).
 create or replace macro policy_check(from_s := null) as table
 with per_episode as (
+    -- from the per-step sums of `step_stats` at its defaults: its table holds every phase but
+    -- train, so reading the table itself spares the plan a train branch (which an `in` list on
+    -- phase does not remove, and whose vehicles join would read every vehicles file)
     select
         s.run,
         s.phase,
         s.scenario,
         s.episode,
-        sum(s.reward) filter (where s.cls = 'AV') as av_reward,
-        sum(s.speed_mps) filter (where s.cls = 'AV') as av_speed_sum,
-        count(*) filter (where s.cls = 'AV') as av_steps,
-        sum(s.speed_mps) filter (where s.cls = 'HV') as hv_speed_sum,
-        count(*) filter (where s.cls = 'HV') as hv_steps
-    from steps as s
+        sum(s.av_reward) as av_reward,
+        sum(s.av_speed_sum_mps) as av_speed_sum,
+        sum(s.n_av) as av_steps,
+        sum(s.hv_speed_sum_mps) as hv_speed_sum,
+        sum(s.n_hv) as hv_steps
+    from step_stats_defaults as s
     inner join config as c on s.run = c.run
     where
         s.phase in ('baseline', 'eval', 'keep', 'random')
