@@ -33,7 +33,11 @@ MISUSES: list[tuple[str, tuple[str, ...], tuple[str, ...]]] = [
     ("ringlake", ("catalog", "--lakee", "x"), ("--lakee", "--lake, --as-of")),
     ("ringlake", ("catalog", "--as-of", "x"), ("--as-of", "'x'")),
     ("ringlake", ("collect", "--workerz", "1"), ("--workerz", "--profile", "--workers")),
-    ("ringlake", ("collect", "--profile", "nope"), ("'nope'", "bench, demo, idm, paper, repro, smoke")),
+    (
+        "ringlake",
+        ("collect", "--profile", "nope"),
+        ("'nope'", "bench, demo, idm, paper, repro, smoke"),
+    ),
     ("ringlake", ("sql", "--max-rows", "0", "select 1"), ("--max-rows", "at least 1")),
     ("ringlake", ("shell", "--bogus"), ("--bogus", "--lake")),
     ("ringlake", ("check", "--hashs"), ("--hashs", "--hashes")),
