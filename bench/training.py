@@ -20,6 +20,7 @@ from collections import defaultdict
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 
 import collect.train
@@ -29,6 +30,7 @@ from collect.profile import Profile, load_profile
 from collect.seeds import eval_seed
 from collect.sim import RingSim
 from collect.steps import StepRows
+from collect.sweep import _vehicles
 from collect.train import evaluation_episode, train_scenario
 from lake.writer import EpisodeWriter, episode_file
 
@@ -118,8 +120,8 @@ def larger_batch_figures(default_rate: float) -> list[dict]:
     ]
 
 
-def _wall(lake: Path, phase: str, episode: int) -> float:
-    record = episode_file(lake, "episodes", "bench", phase, SCENARIO, episode)
+def _wall(lake: Path, phase: str, episode: int, scenario: str = SCENARIO) -> float:
+    record = episode_file(lake, "episodes", "bench", phase, scenario, episode)
     return pq.read_table(record)["wall_s"][0].as_py()
 
 
@@ -131,9 +133,7 @@ def training_figures() -> list[dict]:
             train_scenario(profile, lake, "bench", SCENARIO)
         with timed(PARTS) as eval_timings:
             evaluation_episode(profile, lake, "bench", "eval", SCENARIO, 0)
-        evaluation_episode(profile, lake, "bench", "baseline", SCENARIO, 0)
         train_wall, eval_wall = _wall(lake, "train", 1), _wall(lake, "eval", 0)
-        baseline_wall = _wall(lake, "baseline", 0)
         # bare SUMO on the same episode (its own process, no recording): the speed limit
         bare_wall = min(
             sumo_run(profile, eval_seed(profile, 0), lake, fcd=False)[0] for _ in range(3)
@@ -154,17 +154,142 @@ def training_figures() -> list[dict]:
             figures.append(
                 figure(f"{name}_share_{part}", t.spent[part] / t.wall, "share", 1.0, "-")
             )
-    # The paper's profile: each scenario trains 2000 episodes, then evaluates 10 and runs 10
-    # baseline episodes; all priced at d70_av75 (the densest scenario, so an upper bound), on
-    # this machine's cores.
-    paper = load_profile("paper")
-    per_scenario = paper.train.episodes * train_wall + paper.eval.episodes * (
-        eval_wall + baseline_wall
-    )
-    cores = os.cpu_count() or 1
-    hours = len(paper.scenarios) * per_scenario / min(cores, len(paper.scenarios)) / 3600
-    figures.append(figure("paper_profile_projected_wall_h", hours, "h", per_scenario / 3600, "-"))
     return figures
+
+
+# --- The paper profile's projected wall time -------------------------------------------------
+# Each of its scenarios is priced at its own vehicle count: a serial training episode, an actor's
+# episode (acting only: an evaluation-like episode), the learner's updates of one episode (the
+# serial episode less the actor's), an evaluation and a baseline episode, measured on the
+# scenario at SHORT_S and scaled to the profile's lengths (the loading period at the baseline's
+# cost per step, the controlled steps at their own). The sweep is then list-scheduled on the
+# cores as collect.sweep plans it (trainings first, the most vehicles first, then the episodes
+# that need no training; evaluations once their training ends), each job on the first free core.
+SHORT_S = 300.0  # seconds simulated per measured episode (100 s loading + 200 s controlled)
+RAY_NODES = (1, 4, 12, 48)  # two-core Ray nodes
+NODE_CORES = 2
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeCosts:
+    """Seconds per episode of one scenario at the paper's lengths."""
+
+    train: float  # a serial (train.actors = 1) training episode
+    act: float  # an actor's training episode (acting with fixed weights, no update)
+    learn: float  # the learner's updates for one episode
+    eval: float  # a greedy evaluation episode (and keep / random, priced alike)
+    baseline: float
+
+
+def scenario_costs(paper: Profile, scenario: str) -> EpisodeCosts:
+    """Measure one scenario at SHORT_S (a warm-up episode filling the buffer, one training
+    episode, one evaluation and its baseline twin) and scale to the paper's lengths."""
+    short = paper.with_overrides(
+        name="bench_projection",
+        scenarios=(scenario,),
+        phases=("train", "eval"),
+        sim=dataclasses.replace(paper.sim, sim_s=SHORT_S),
+        train=dataclasses.replace(paper.train, episodes=2, warmup_episodes=1, sim_s=SHORT_S),
+        dqn=dataclasses.replace(paper.dqn, epsilon_decay_episodes=1.0),
+    )
+    with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
+        lake = Path(tmp)
+        train_scenario(short, lake, "bench", scenario)
+        evaluation_episode(short, lake, "bench", "eval", scenario, 0)
+        evaluation_episode(short, lake, "bench", "baseline", scenario, 0)
+        walls = {
+            phase: _wall(lake, phase, episode, scenario)
+            for phase, episode in (("train", 1), ("eval", 0), ("baseline", 0))
+        }
+    loading = paper.sim.loading_s
+    per_step_base = walls["baseline"] / SHORT_S
+
+    def scaled(wall: float, length_s: float) -> float:
+        controlled = (wall - per_step_base * loading) / (SHORT_S - loading)
+        return per_step_base * loading + controlled * (length_s - loading)
+
+    train = scaled(walls["train"], paper.train.sim_s)
+    act = scaled(walls["eval"], paper.train.sim_s)
+    return EpisodeCosts(
+        train=train,
+        act=act,
+        learn=max(train - act, 0.0),
+        eval=scaled(walls["eval"], paper.sim.sim_s),
+        baseline=per_step_base * paper.sim.sim_s,
+    )
+
+
+def projected_wall_s(
+    paper: Profile, costs: dict[str, EpisodeCosts], idm: list[float], cores: int, actors: int
+) -> float:
+    """The sweep's wall time on `cores` with `actors` per training, list-scheduled."""
+    free = [0.0] * cores  # when each core is next free
+
+    def run(duration: float, ready: float, width: int = 1) -> float:
+        free.sort()
+        start = max(ready, free[width - 1])
+        for i in range(width):
+            free[i] = start + duration
+        return start + duration
+
+    rounds = -(-paper.train.episodes // actors)
+    trained = {}
+    order = sorted(paper.scenarios, key=lambda s: costs[s].train, reverse=True)
+    for s in order:
+        c = costs[s]
+        if actors == 1:
+            trained[s] = run(paper.train.episodes * c.train, 0.0)
+        else:  # each round: the actors at once, then the learner's updates for all of them
+            trained[s] = run(rounds * (c.act + actors * c.learn), 0.0, min(actors, cores))
+    for s in paper.scenarios:
+        for _ in range(paper.eval.episodes):
+            run(costs[s].baseline, 0.0)
+            run(costs[s].eval, 0.0)  # keep
+            run(costs[s].eval, 0.0)  # random
+    for duration in idm:
+        run(duration, 0.0)
+    for s in paper.scenarios:
+        for _ in range(paper.eval.episodes):
+            run(costs[s].eval, trained[s])
+    return max(free)
+
+
+def idm_costs(paper: Profile, costs: dict[str, EpisodeCosts]) -> list[float]:
+    """The single-class rings' baseline episodes, priced by vehicle count (interpolated)."""
+    counts = {s: _vehicles(paper, s) for s in costs}
+    xs = sorted(counts.values())
+    ys = [next(costs[s].baseline for s in costs if counts[s] == n) for n in xs]
+    n_idm = [_vehicles(paper, s) for s in paper.idm.scenarios for _ in range(paper.idm.episodes)]
+    return [float(np.interp(n, xs, ys)) for n in n_idm]
+
+
+def projection_figures() -> list[dict]:
+    """The paper profile's projected wall time, here and on RAY_NODES two-core nodes."""
+    paper = load_profile("paper")
+    costs = {s: scenario_costs(paper, s) for s in paper.scenarios}
+    idm = idm_costs(paper, costs)
+    for s, c in costs.items():
+        print(
+            f"{s}: {_vehicles(paper, s)[0]} vehicles, seconds per episode: train {c.train:.1f}, "
+            f"act {c.act:.1f}, learn {c.learn:.1f}, eval {c.eval:.1f}, baseline {c.baseline:.1f}"
+        )
+    here = os.cpu_count() or 1
+    hours_here = projected_wall_s(paper, costs, idm, here, 1) / 3600
+    figures = [figure("paper_profile_projected_wall_h", hours_here, "h", 6.0, "<= 6")]
+    figures[0]["cores"] = here
+    for nodes in RAY_NODES:
+        k = ray_actors(paper, nodes)
+        hours = projected_wall_s(paper, costs, idm, nodes * NODE_CORES, k) / 3600
+        name = f"paper_profile_projected_wall_h_ray_{nodes}"
+        figures.append(figure(name, hours, "h", hours_here, "-") | {"actors": k})
+    return figures
+
+
+def ray_actors(paper: Profile, nodes: int) -> int:
+    """Actors per scenario on `nodes` two-core nodes: 1 while the cores do not exceed one per
+    scenario's training plus as many for its other episodes; else the cores per scenario."""
+    cores = nodes * NODE_CORES
+    return cores // len(paper.scenarios) if cores > 2 * len(paper.scenarios) else 1
 
 
 def main() -> None:
@@ -172,6 +297,7 @@ def main() -> None:
     figures += larger_batch_figures(
         next(f["value"] for f in figures if f["name"] == "train_steps_per_s")
     )
+    figures += projection_figures()
     print_figures(figures)
     record_figures(figures)
 

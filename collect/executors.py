@@ -127,7 +127,7 @@ def _ray_job(progress: Any, profile: Profile, lake: Path, run: str, job: Job) ->
 
     from collect import sweep
 
-    sweep.init_worker(progress)
+    sweep.init_worker(progress, actors_on="ray")
     return ray.get_runtime_context().get_node_id(), sweep.run_job(profile, lake, run, job)
 
 

@@ -99,6 +99,8 @@ class Train:
     episodes: int = field(default=2000, metadata=_range(1, 999_999))
     warmup_episodes: int = field(default=30, metadata=_range(0, 999_999))
     sim_s: float = field(default=1200.0, metadata=_range(1.0, 100_000.0))
+    # simulations of the scenario that feed its learner, in synchronous rounds (1: serial)
+    actors: int = field(default=1, metadata=_range(1, 1024))
 
 
 @dataclass(frozen=True)

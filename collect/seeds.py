@@ -34,6 +34,13 @@ def network_seed(profile: Profile, scenario: str) -> int:
     return (profile.seed + zlib.crc32(scenario.encode())) % 2**31
 
 
+def learner_rng(seed: int) -> np.random.Generator:
+    """The generator of the minibatches a learner draws for training episode `seed` when its
+    actors play apart from it (`train.actors` > 1; with one actor they come from the episode's
+    own generator, between its exploration draws)."""
+    return np.random.default_rng((seed, 1))
+
+
 def seed_episode(seed: int) -> np.random.Generator:
     """Seed Python's and torch's generators from `seed`; numpy's generator for the episode."""
     random.seed(seed)

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
+from collect.actors import open_actors
 from collect.profile import Profile, parse_scenario, vehicle_counts
 from collect.train import COMPARATORS, evaluation_episode, train_scenario
 
@@ -71,11 +72,12 @@ class Summary:
 
 
 _progress_queue: Any = None
+_actors_on = "process"  # where a training's actors run: "process" (this machine) or "ray"
 
 
-def init_worker(progress_queue: Any) -> None:
-    global _progress_queue
-    _progress_queue = progress_queue
+def init_worker(progress_queue: Any, actors_on: str = "process") -> None:
+    global _progress_queue, _actors_on
+    _progress_queue, _actors_on = progress_queue, actors_on
 
 
 def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, Any] | None]:
@@ -86,7 +88,8 @@ def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, 
             _progress_queue.put((job.phase, job.scenario, episode, t))
 
     if job.phase == "train":
-        return train_scenario(profile, lake, run, job.scenario, progress)
+        with open_actors(_actors_on, profile.train.actors, _progress_queue) as actors:
+            return train_scenario(profile, lake, run, job.scenario, progress, actors)
     return [
         evaluation_episode(profile, lake, run, job.phase, job.scenario, episode, progress)
         for episode in job.episodes

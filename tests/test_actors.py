@@ -1,0 +1,151 @@
+"""`train.actors = K`: K simulations of one scenario feed one learner in synchronous rounds.
+
+K = 1 is the paper's serial protocol, unchanged: the smoke lake's training episodes equal, hash
+for hash, a serial loop written here from the protocol itself (each step: observe, store, act
+with the network as it learns, update from the episode's generator). K = 2 gives the same lake
+whatever the number of workers, and a round cut short resumes to the uninterrupted hashes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import torch
+from conftest import ROOT, run_cli
+
+from collect.checkpoint import checkpoints
+from collect.dqn import Learner, ReplayBuffer, epsilon, epsilon_greedy, learning_rate, observe
+from collect.dqn import update as td_step
+from collect.profile import load_profile
+from collect.seeds import network_seed, seed_episode, train_seed
+from collect.sim import NO_ACTION, RingSim
+from collect.steps import StepRows
+from collect.train import train_scenario
+from lake import delta
+from lake.writer import StepsHasher, retract_episode
+
+SMOKE = load_profile("smoke")
+
+
+def _train_hashes(lake: Path, run: str) -> dict[tuple[str, int], str]:
+    """(scenario, episode) -> steps_sha256 of every committed training episode."""
+    found = {}
+    for f in delta.committed_files(lake, "episodes"):
+        if f.run == run and f.phase == "train":
+            record = pq.read_table(f.path(lake, "episodes"))
+            found[(f.scenario, f.episode)] = record["steps_sha256"][0].as_py()
+    return found
+
+
+def serial_protocol_hashes(profile, scenario: str) -> list[str]:
+    """The steps hashes of a scenario's training by the serial protocol, from its parts."""
+    cfg, ring = profile.dqn, profile.ring
+    torch.set_num_threads(cfg.torch_threads)
+    learner = Learner.new(cfg, network_seed(profile, scenario))
+    buffer = ReplayBuffer(cfg.buffer_size, cfg.state_size)
+    hashes = []
+    for e in range(profile.train.episodes):
+        warm = e < profile.train.warmup_episodes
+        eps = 1.0 if warm else epsilon(e, cfg.epsilon_start, cfg.epsilon_end,
+                                       cfg.epsilon_decay_episodes)  # fmt: skip
+        learner.set_learning_rate(
+            learning_rate(e, cfg.learning_rate, cfg.lr_decay, cfg.lr_decay_every_episodes)
+        )
+        rng = seed_episode(train_seed(profile, e))
+        hasher = StepsHasher()
+        with RingSim(profile, scenario, profile.train.sim_s, controlled=True) as sim:
+            state = sim.reset(train_seed(profile, e))
+            rows = StepRows(sim.draws.cls, e, profile.lake.row_group_rows)
+            previous, decisions = None, 0
+            while True:
+                action = rewards = None
+                if state.t >= profile.sim.loading_s:
+                    obs, mask, r = observe(state, sim.agents, cfg, ring.lanes, ring.length_m)
+                    if previous is not None:
+                        buffer.add(*previous, r, obs, mask)
+                    chosen = epsilon_greedy(learner.online, obs, mask, eps, rng)
+                    previous = (obs, chosen.astype(np.int64))
+                    decisions += 1
+                    if not warm and decisions % cfg.train_every_steps == 0:
+                        td_step(learner, buffer, cfg, rng)
+                    action = np.full(sim.draws.n, NO_ACTION, np.int8)
+                    rewards = np.full(sim.draws.n, np.nan, np.float32)
+                    action[sim.agents], rewards[sim.agents] = chosen, r
+                rows.append(state, action, rewards)
+                if sim.done:
+                    break
+                state = sim.step(action)
+            hasher.update(rows.take())
+        hashes.append(hasher.hexdigest())
+    return hashes
+
+
+def test_one_actor_is_the_serial_protocol(smoke_lake: Path) -> None:
+    """The smoke lake (train.actors absent: 1) holds exactly the serial protocol's episodes."""
+    assert SMOKE.train.actors == 1
+    lake = _train_hashes(smoke_lake, "smoke")
+    expected = serial_protocol_hashes(SMOKE, "d25_av50")
+    assert [lake[("d25_av50", e)] for e in range(SMOKE.train.episodes)] == expected
+
+
+def _with_actors(tmp_path: Path, k: int) -> Path:
+    """The smoke profile with `train.actors = k`, as a TOML file."""
+    text = (ROOT / "collect" / "profiles" / "smoke.toml").read_text()
+    path = tmp_path / f"smoke_k{k}.toml"
+    path.write_text(text.replace("[train]\n", f"[train]\nactors = {k}\n"))
+    return path
+
+
+def _collect(profile: Path, lake: Path, workers: int) -> None:
+    run_cli("collect", "run", "--profile", str(profile), "--lake", str(lake), "--run", "smoke",
+            "--phases", "train,eval", "--workers", str(workers))  # fmt: skip
+
+
+def test_two_actors_give_the_same_lake_whatever_the_workers(
+    smoke_lake: Path, tmp_path: Path
+) -> None:
+    profile = _with_actors(tmp_path, 2)
+    one, two = tmp_path / "w1", tmp_path / "w2"
+    _collect(profile, one, workers=1)
+    _collect(profile, two, workers=2)
+    hashes = _train_hashes(one, "smoke")
+    assert len(hashes) == 2 * SMOKE.train.episodes
+    assert hashes == _train_hashes(two, "smoke")
+    # rounds of two: checkpoints after episodes 2 and 3; the learner updated in every round
+    # after the warm-up, and the rounds' policy is not the serial one's
+    assert [n for n, _ in checkpoints(one, "smoke", "d70_av75")] == [2, 3]
+    serial = _train_hashes(smoke_lake, "smoke")
+    assert any(hashes[key] != serial[key] for key in hashes)
+    records = [
+        pq.read_table(f.path(one, "episodes")).to_pylist()[0]
+        for f in delta.committed_files(one, "episodes")
+        if f.phase == "train" and f.episode >= SMOKE.train.warmup_episodes
+    ]
+    assert all(r["mean_loss"] is not None and r["learning_rate"] for r in records)
+    evals = [f for f in delta.committed_files(two, "episodes") if f.phase == "eval"]
+    assert len(evals) == 2 * SMOKE.eval.episodes
+
+
+def test_a_round_cut_short_resumes_to_the_uninterrupted_hashes(tmp_path: Path) -> None:
+    """Episode 2 of a round (2, 3) committed, 3 not: the round is played again from the
+    checkpoint after episode 2's predecessors, episode 2 checked and kept, 3 committed."""
+    profile = dataclasses.replace(
+        SMOKE,
+        name="resume",
+        scenarios=("d25_av50",),
+        train=dataclasses.replace(SMOKE.train, episodes=4, actors=2),
+    )
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    for lake in (whole, cut):
+        train_scenario(profile, lake, "resume", "d25_av50")
+    expected = _train_hashes(whole, "resume")
+    assert retract_episode(cut, "resume", "train", "d25_av50", 3)
+    kept = {f.episode: f.token for f in delta.committed_files(cut, "episodes")}
+    results = train_scenario(profile, cut, "resume", "d25_av50")
+    assert [r is None for r in results] == [True, True, True, False]
+    assert _train_hashes(cut, "resume") == expected
+    after = {f.episode: f.token for f in delta.committed_files(cut, "episodes")}
+    assert {e: after[e] for e in kept} == kept  # episode 2 not rewritten
