@@ -277,7 +277,7 @@ def play_training_episode(act: Act, progress: Progress | None = None) -> Played:
     cfg, ring = profile.dqn, profile.ring
     torch.set_num_threads(cfg.torch_threads)
     online = QNetwork(cfg.state_size, cfg.hidden)
-    online.load_state_dict({k: torch.from_numpy(v) for k, v in act.weights.items()})
+    online.load_state_dict({k: torch.tensor(v) for k, v in act.weights.items()})
     seed = train_seed(profile, e)
     rng = seed_episode(seed)
     wall0 = time.perf_counter()

@@ -120,6 +120,21 @@ def test_ray_cluster_writes_the_pools_lake_also_after_a_worker_is_killed(
     assert report.ok and not report.notes, (report.problems, report.notes)
 
 
+def test_two_actors_on_the_cluster_give_the_pools_lake(cluster, tmp_path: Path) -> None:
+    """`train.actors = 2`: the round's actors are Ray tasks; the lake is the pool's."""
+    profile = tmp_path / "smoke_k2.toml"
+    text = (ROOT / "collect" / "profiles" / "smoke.toml").read_text()
+    profile.write_text(text.replace("[train]\n", "[train]\nactors = 2\n"))
+    lakes = {"pool": tmp_path / "pool", "ray": tmp_path / "ray"}
+    where = {"pool": ["--workers", "1"], "ray": ["--executor", "ray", "--address", cluster.address]}
+    for name, lake in lakes.items():
+        run_cli("collect", "run", "--profile", str(profile), "--lake", str(lake),
+                "--phases", "train", "--scenarios", "d25_av50", *where[name])  # fmt: skip
+    ray_lake = _episodes(lakes["ray"])
+    assert len(ray_lake) == SMOKE.train.episodes
+    assert ray_lake == _episodes(lakes["pool"])
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
