@@ -256,10 +256,10 @@ def projected_wall_s(
 
 def idm_costs(paper: Profile, costs: dict[str, EpisodeCosts]) -> list[float]:
     """The single-class rings' baseline episodes, priced by vehicle count (interpolated)."""
-    counts = {s: _vehicles(paper, s) for s in costs}
-    xs = sorted(counts.values())
-    ys = [next(costs[s].baseline for s in costs if counts[s] == n) for n in xs]
-    n_idm = [_vehicles(paper, s) for s in paper.idm.scenarios for _ in range(paper.idm.episodes)]
+    counts = {s: _vehicles(paper, s)[0] for s in costs}
+    xs = sorted(set(counts.values()))
+    ys = [np.mean([costs[s].baseline for s in costs if counts[s] == n]) for n in xs]
+    n_idm = [_vehicles(paper, s)[0] for s in paper.idm.scenarios for _ in range(paper.idm.episodes)]
     return [float(np.interp(n, xs, ys)) for n in n_idm]
 
 

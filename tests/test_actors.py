@@ -9,6 +9,7 @@ whatever the number of workers, and a round cut short resumes to the uninterrupt
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +18,22 @@ import torch
 from conftest import ROOT, run_cli
 
 from collect.checkpoint import checkpoints
-from collect.dqn import Learner, ReplayBuffer, epsilon, epsilon_greedy, learning_rate, observe
+from collect.dqn import (
+    NEIGHBOUR_FEATURES,
+    OWN_FEATURES,
+    Learner,
+    ReplayBuffer,
+    build_states,
+    epsilon,
+    epsilon_greedy,
+    learning_rate,
+    neighbour_slots,
+    observe,
+    random_valid,
+)
 from collect.dqn import update as td_step
 from collect.profile import load_profile
+from collect.scenario import AV
 from collect.seeds import network_seed, seed_episode, train_seed
 from collect.sim import NO_ACTION, RingSim
 from collect.steps import StepRows
@@ -149,3 +163,74 @@ def test_a_round_cut_short_resumes_to_the_uninterrupted_hashes(tmp_path: Path) -
     assert _train_hashes(cut, "resume") == expected
     after = {f.episode: f.token for f in delta.committed_files(cut, "episodes")}
     assert {e: after[e] for e in kept} == kept  # episode 2 not rewritten
+
+
+def all_pairs_states(s, agents, cfg, lanes: int, ring_m: float) -> np.ndarray:
+    """The state vectors as `build_states` built them before it sorted once (main until issue
+    11): the k nearest by a partition, then a lexsort by (distance, vehicle index)."""
+    n_slots = neighbour_slots(cfg.state_size)
+    m = len(agents)
+    out = np.zeros((m, cfg.state_size), dtype=np.float32)
+    x, y, u = s.x_m, s.y_m, s.speed_mps
+    lane = s.lane.astype(np.float64)
+    d2 = np.square(x[agents, None] - x[None, :]) + np.square(y[agents, None] - y[None, :])
+    d2[np.arange(m), agents] = np.inf
+    d2[d2 > cfg.sensing_radius_m**2] = np.inf
+    k = min(n_slots, d2.shape[1])
+    nearest = (
+        np.argpartition(d2, k - 1, axis=1)[:, :k]
+        if k < d2.shape[1]
+        else np.tile(np.arange(d2.shape[1]), (m, 1))
+    )
+    near_d2 = np.take_along_axis(d2, nearest, axis=1)
+    rank = np.lexsort((nearest, near_d2), axis=1)
+    order = np.take_along_axis(nearest, rank, axis=1)
+    present = np.isfinite(np.take_along_axis(near_d2, rank, axis=1))
+    is_av = s.cls == AV
+    top = max(lanes - 1, 1)
+    if cfg.state_encoding == "absolute":
+        own = np.stack([x[agents], y[agents], u[agents], lane[agents]], axis=1)
+        feats = np.stack([x, y, u, lane, is_av.astype(np.float64)], axis=1)[order]
+    else:
+        radius = ring_m / (2 * math.pi)
+        v = cfg.speed_scale_mps
+        own = np.stack(
+            [x[agents] / radius, y[agents] / radius, u[agents] / v, lane[agents] / top], 1
+        )
+        table = np.stack([s.pos_m, lane / top, u / v, lane / top, np.where(is_av, 1.0, -1.0)], 1)
+        feats = table[order]
+        ahead = (feats[:, :, 0] - s.pos_m[agents, None] + ring_m / 2) % ring_m - ring_m / 2
+        feats[:, :, 0] = ahead / cfg.sensing_radius_m
+        feats[:, :, 1] -= lane[agents, None] / top
+    feats[~present] = 0.0
+    out[:, :OWN_FEATURES] = own
+    out[:, OWN_FEATURES : OWN_FEATURES + k * NEIGHBOUR_FEATURES] = feats.reshape(m, -1)
+    return out
+
+
+def test_states_from_one_sort_equal_the_all_pairs_ones_bit_for_bit() -> None:
+    """On real rings (the smoke scenarios, AVs changing lane at random), both encodings, and a
+    state with more slots than vehicles."""
+    rng = np.random.default_rng(11)
+    compared = 0
+    for scenario in SMOKE.scenarios:
+        with RingSim(SMOKE, scenario, 160.0, controlled=True) as sim:
+            state = sim.reset(train_seed(SMOKE, 0))
+            while not sim.done:
+                action = None
+                if state.possible is not None:
+                    action = np.full(sim.draws.n, NO_ACTION, np.int8)
+                    action[sim.agents] = random_valid(state.possible, rng)
+                if sim.k % 10 == 0:
+                    for cfg in (
+                        SMOKE.dqn,
+                        dataclasses.replace(SMOKE.dqn, state_encoding="absolute"),
+                        dataclasses.replace(SMOKE.dqn, state_size=4 + 5 * 150),
+                        dataclasses.replace(SMOKE.dqn, sensing_radius_m=30.0),
+                    ):
+                        args = (state, sim.agents, cfg, SMOKE.ring.lanes, SMOKE.ring.length_m)
+                        new, old = build_states(*args), all_pairs_states(*args)
+                        assert new.tobytes() == old.tobytes()
+                        compared += 1
+                state = sim.step(action)
+    assert compared >= 2 * 4 * 15
