@@ -166,6 +166,7 @@ def training_figures() -> list[dict]:
 # cores as collect.sweep plans it (trainings first, the most vehicles first, then the episodes
 # that need no training; evaluations once their training ends), each job on the first free core.
 SHORT_S = 300.0  # seconds simulated per measured episode (100 s loading + 200 s controlled)
+REPEATS = 2  # measurements of each scenario's episodes
 RAY_NODES = (1, 4, 12, 48)  # two-core Ray nodes
 NODE_CORES = 2
 
@@ -183,7 +184,8 @@ class EpisodeCosts:
 
 def scenario_costs(paper: Profile, scenario: str) -> EpisodeCosts:
     """Measure one scenario at SHORT_S (a warm-up episode filling the buffer, one training
-    episode, one evaluation and its baseline twin) and scale to the paper's lengths."""
+    episode, one evaluation and its baseline twin; REPEATS times, the fastest of each) and
+    scale to the paper's lengths."""
     short = paper.with_overrides(
         name="bench_projection",
         scenarios=(scenario,),
@@ -192,15 +194,16 @@ def scenario_costs(paper: Profile, scenario: str) -> EpisodeCosts:
         train=dataclasses.replace(paper.train, episodes=2, warmup_episodes=1, sim_s=SHORT_S),
         dqn=dataclasses.replace(paper.dqn, epsilon_decay_episodes=1.0),
     )
-    with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
-        lake = Path(tmp)
-        train_scenario(short, lake, "bench", scenario)
-        evaluation_episode(short, lake, "bench", "eval", scenario, 0)
-        evaluation_episode(short, lake, "bench", "baseline", scenario, 0)
-        walls = {
-            phase: _wall(lake, phase, episode, scenario)
-            for phase, episode in (("train", 1), ("eval", 0), ("baseline", 0))
-        }
+    walls: dict[str, float] = {}
+    for _ in range(REPEATS):  # the fastest of each: the load of other work only slows
+        with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
+            lake = Path(tmp)
+            train_scenario(short, lake, "bench", scenario)
+            evaluation_episode(short, lake, "bench", "eval", scenario, 0)
+            evaluation_episode(short, lake, "bench", "baseline", scenario, 0)
+            for phase, episode in (("train", 1), ("eval", 0), ("baseline", 0)):
+                wall = _wall(lake, phase, episode, scenario)
+                walls[phase] = min(walls.get(phase, wall), wall)
     loading = paper.sim.loading_s
     per_step_base = walls["baseline"] / SHORT_S
 
