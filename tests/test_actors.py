@@ -10,10 +10,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 import torch
 from conftest import ROOT, run_cli
 
@@ -105,26 +112,29 @@ def test_one_actor_is_the_serial_protocol(smoke_lake: Path) -> None:
     assert [lake[("d25_av50", e)] for e in range(SMOKE.train.episodes)] == expected
 
 
-def _with_actors(tmp_path: Path, k: int) -> Path:
-    """The smoke profile with `train.actors = k`, as a TOML file."""
+def _collect_command(profile: Path, lake: Path, workers: int) -> list[str]:
+    return ["collect", "run", "--profile", str(profile), "--lake", str(lake), "--run", "smoke",
+            "--phases", "train,eval", "--workers", str(workers)]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def two_actors(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """(the smoke profile with `train.actors = 2`, its lake collected with one worker)."""
+    folder = tmp_path_factory.mktemp("actors")
     text = (ROOT / "collect" / "profiles" / "smoke.toml").read_text()
-    path = tmp_path / f"smoke_k{k}.toml"
-    path.write_text(text.replace("[train]\n", f"[train]\nactors = {k}\n"))
-    return path
-
-
-def _collect(profile: Path, lake: Path, workers: int) -> None:
-    run_cli("collect", "run", "--profile", str(profile), "--lake", str(lake), "--run", "smoke",
-            "--phases", "train,eval", "--workers", str(workers))  # fmt: skip
+    profile = folder / "smoke_k2.toml"
+    profile.write_text(text.replace("[train]\n", "[train]\nactors = 2\n"))
+    lake = folder / "w1"
+    run_cli(*_collect_command(profile, lake, workers=1))
+    return profile, lake
 
 
 def test_two_actors_give_the_same_lake_whatever_the_workers(
-    smoke_lake: Path, tmp_path: Path
+    two_actors: tuple[Path, Path], smoke_lake: Path, tmp_path: Path
 ) -> None:
-    profile = _with_actors(tmp_path, 2)
-    one, two = tmp_path / "w1", tmp_path / "w2"
-    _collect(profile, one, workers=1)
-    _collect(profile, two, workers=2)
+    profile, one = two_actors
+    two = tmp_path / "w2"
+    run_cli(*_collect_command(profile, two, workers=2))
     hashes = _train_hashes(one, "smoke")
     assert len(hashes) == 2 * SMOKE.train.episodes
     assert hashes == _train_hashes(two, "smoke")
@@ -141,6 +151,41 @@ def test_two_actors_give_the_same_lake_whatever_the_workers(
     assert all(r["mean_loss"] is not None and r["learning_rate"] for r in records)
     evals = [f for f in delta.committed_files(two, "episodes") if f.phase == "eval"]
     assert len(evals) == 2 * SMOKE.eval.episodes
+
+
+def test_two_actors_killed_and_resumed_give_the_uninterrupted_lake(
+    two_actors: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """SIGKILL of the whole collection (learner and actor processes) at a seeded random moment
+    after its first training commit, then a rerun: the uninterrupted hashes."""
+    profile, whole = two_actors
+    lake = tmp_path / "lake"
+    command = [sys.executable, "-m", *_collect_command(profile, lake, workers=2)]
+    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.time() + 300
+    while not _train_tokens(lake):
+        assert time.time() < deadline and proc.poll() is None, "the run ended before the kill"
+        time.sleep(0.05)
+    time.sleep(random.Random(20251215).uniform(0.0, 2.0))
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    cut = _train_tokens(lake)
+    assert 0 < len(cut) < 2 * SMOKE.train.episodes, "the kill came after the training"
+    run_cli(*_collect_command(profile, lake, workers=2))
+    assert _train_hashes(lake, "smoke") == _train_hashes(whole, "smoke")
+    assert {k: v for k, v in _train_tokens(lake).items() if k in cut} == cut  # not rewritten
+
+
+def _train_tokens(lake: Path) -> dict[tuple[str, int], str]:
+    """(scenario, episode) -> the writer token of every committed training episode."""
+    if not (lake / "episodes" / "_delta_log").exists():
+        return {}
+    return {
+        (f.scenario, f.episode): f.token
+        for f in delta.committed_files(lake, "episodes")
+        if f.phase == "train"
+    }
 
 
 def test_a_round_cut_short_resumes_to_the_uninterrupted_hashes(tmp_path: Path) -> None:
@@ -234,3 +279,33 @@ def test_states_from_one_sort_equal_the_all_pairs_ones_bit_for_bit() -> None:
                         compared += 1
                 state = sim.step(action)
     assert compared >= 2 * 4 * 15
+
+
+def test_foreach_adam_gives_the_for_loop_weights_bit_for_bit() -> None:
+    """The learner's Adam (foreach: one call for all tensors) against torch's per-tensor loop,
+    over 200 updates of the paper's network on the same minibatches."""
+    cfg = load_profile("paper").dqn
+    torch.set_num_threads(cfg.torch_threads)
+    data = np.random.default_rng(3)
+    n = 5000
+    buffer = ReplayBuffer(n, cfg.state_size)
+    states = data.random((2, n, cfg.state_size), dtype=np.float32)
+    buffer.add(
+        states[0], data.integers(0, 3, n), data.random(n), states[1], data.random((n, 3)) < 0.8
+    )
+    buffer.mask2[:, 0] = True
+    initial = torch.cat([p.detach().flatten() for p in Learner.new(cfg, 5).online.parameters()])
+    weights = []
+    for foreach in (True, False):
+        learner = Learner.new(cfg, 5)
+        assert learner.optimizer.defaults["foreach"] is True
+        if not foreach:
+            learner.optimizer = torch.optim.Adam(
+                learner.online.parameters(), lr=cfg.learning_rate, foreach=False
+            )
+        rng = np.random.default_rng(1)
+        for _ in range(200):
+            td_step(learner, buffer, cfg, rng)
+        weights.append(torch.cat([p.detach().flatten() for p in learner.online.parameters()]))
+    assert torch.equal(weights[0], weights[1])
+    assert not torch.equal(weights[0], initial)  # the updates moved the weights
