@@ -248,10 +248,7 @@ class Learner:
         online = QNetwork(cfg.state_size, cfg.hidden)
         target = QNetwork(cfg.state_size, cfg.hidden)
         target.load_state_dict(online.state_dict())
-        # foreach: one call per step for all tensors instead of a Python loop over them; the
-        # same arithmetic, bit for bit (tests/test_actors.py), 1.4x faster updates here
-        adam = torch.optim.Adam(online.parameters(), lr=cfg.learning_rate, foreach=True)
-        return cls(online, target, adam)
+        return cls(online, target, torch.optim.Adam(online.parameters(), lr=cfg.learning_rate))
 
     def set_learning_rate(self, lr: float) -> None:
         for group in self.optimizer.param_groups:

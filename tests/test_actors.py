@@ -280,32 +280,3 @@ def test_states_from_one_sort_equal_the_all_pairs_ones_bit_for_bit() -> None:
                 state = sim.step(action)
     assert compared >= 2 * 4 * 15
 
-
-def test_foreach_adam_gives_the_for_loop_weights_bit_for_bit() -> None:
-    """The learner's Adam (foreach: one call for all tensors) against torch's per-tensor loop,
-    over 200 updates of the paper's network on the same minibatches."""
-    cfg = load_profile("paper").dqn
-    torch.set_num_threads(cfg.torch_threads)
-    data = np.random.default_rng(3)
-    n = 5000
-    buffer = ReplayBuffer(n, cfg.state_size)
-    states = data.random((2, n, cfg.state_size), dtype=np.float32)
-    buffer.add(
-        states[0], data.integers(0, 3, n), data.random(n), states[1], data.random((n, 3)) < 0.8
-    )
-    buffer.mask2[:, 0] = True
-    initial = torch.cat([p.detach().flatten() for p in Learner.new(cfg, 5).online.parameters()])
-    weights = []
-    for foreach in (True, False):
-        learner = Learner.new(cfg, 5)
-        assert learner.optimizer.defaults["foreach"] is True
-        if not foreach:
-            learner.optimizer = torch.optim.Adam(
-                learner.online.parameters(), lr=cfg.learning_rate, foreach=False
-            )
-        rng = np.random.default_rng(1)
-        for _ in range(200):
-            td_step(learner, buffer, cfg, rng)
-        weights.append(torch.cat([p.detach().flatten() for p in learner.online.parameters()]))
-    assert torch.equal(weights[0], weights[1])
-    assert not torch.equal(weights[0], initial)  # the updates moved the weights
