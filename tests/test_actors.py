@@ -279,4 +279,3 @@ def test_states_from_one_sort_equal_the_all_pairs_ones_bit_for_bit() -> None:
                         compared += 1
                 state = sim.step(action)
     assert compared >= 2 * 4 * 15
-
