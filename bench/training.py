@@ -7,6 +7,10 @@ epsilon near the middle of its decay), then one greedy evaluation episode and it
 Speeds come from the episodes' own `wall_s`. Time shares are measured from outside the loop: the
 bench wraps the simulation's `reset`/`step`, the state building (`observe`), the network
 (`epsilon_greedy`, `update`) and the lake writes in timers for the run, then restores them.
+
+Then the paper profile's projected wall time with each scenario priced at its own vehicle count
+(`projection_figures`): on this machine's cores, and on RAY_NODES two-core Ray nodes with
+`train.actors` = K per scenario where the cores exceed two per scenario (README, "Benchmark").
 """
 
 from __future__ import annotations
