@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from collect.actors import open_actors
 from collect.profile import Profile, parse_scenario, vehicle_counts
 from collect.progress import episode_note, progress_display
 from collect.train import COMPARATORS, evaluation_episode, train_scenario
@@ -70,11 +71,12 @@ class Summary:
 
 
 _progress_queue: Any = None
+_actors_on = "process"  # where a training's actors run: "process" (this machine) or "ray"
 
 
-def init_worker(progress_queue: Any) -> None:
-    global _progress_queue
-    _progress_queue = progress_queue
+def init_worker(progress_queue: Any, actors_on: str = "process") -> None:
+    global _progress_queue, _actors_on
+    _progress_queue, _actors_on = progress_queue, actors_on
 
 
 def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, Any] | None]:
@@ -85,7 +87,8 @@ def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, 
             _progress_queue.put((job.phase, job.scenario, episode, t))
 
     if job.phase == "train":
-        return train_scenario(profile, lake, run, job.scenario, progress)
+        with open_actors(_actors_on, profile.train.actors, _progress_queue) as actors:
+            return train_scenario(profile, lake, run, job.scenario, progress, actors)
     return [
         evaluation_episode(profile, lake, run, job.phase, job.scenario, episode, progress)
         for episode in job.episodes
