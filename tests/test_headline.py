@@ -194,17 +194,17 @@ def test_the_episode_level_regression_has_one_point_per_episode() -> None:
 
 
 def test_the_report_says_a_failed_training_in_red(tmp_path: Path) -> None:
-    from viz.report import FAILED_STYLE, _headline_html
+    from viz.report import FAILED_STYLE, headline_html
     from viz.report.context import Context
 
     hand = _lake(tmp_path / "lake")
     _with_policy_check(hand.root, f"('{RUN}', '{SETTLES}', -5.0e0, -2.0e0, -9.0e0, false, true)")
     with connect(hand.root) as con:
-        page = _headline_html(Context(con, RUN))
-    banner = f"<h2>Headline figures</h2><p style='{FAILED_STYLE}'>FAILED: training:"
-    assert page.startswith(banner) and SETTLES in page.split("</p>")[0]
+        policy, page = headline_html(Context(con, RUN))
+    banner = f"<section id='policy-check'><p class='policy-line' style='{FAILED_STYLE}'>FAILED:"
+    assert policy.startswith(banner) and SETTLES in policy.split("</p>")[0]
     assert "not established: 1 of 2 scenarios not judged" in page
     build_catalog(hand.root, install=install)  # no policy_check: not checked, never in red
     with connect(hand.root) as con:
-        page = _headline_html(Context(con, RUN))
-    assert FAILED_STYLE not in page and NOT_CHECKED in page
+        policy, page = headline_html(Context(con, RUN))
+    assert FAILED_STYLE not in policy + page and NOT_CHECKED in policy

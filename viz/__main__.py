@@ -88,7 +88,13 @@ def cmd_report(args: argparse.Namespace) -> int:
         run = args.run or _default_run(con, lake)
         try:
             report = write_report(
-                con, run, Path(args.out), png=args.png, idm_run=args.idm_run, episode=args.episode
+                con,
+                run,
+                Path(args.out),
+                png=args.png,
+                idm_run=args.idm_run,
+                episode=args.episode,
+                window=args.window,
             )
         except LookupError as e:
             raise _bad_input(f"viz report: {e}") from None
@@ -130,6 +136,13 @@ def main(argv: list[str] | None = None) -> int:
         "--episode",
         help="the time-space diagram's episode as SCENARIO/EPISODE, e.g. d70_av75/0 "
         "(default: the first eval episode)",
+    )
+    report.add_argument(
+        "--window",
+        choices=("equilibrium", "loaded"),
+        default="equilibrium",
+        help="Edie cells of the game figures and the headline: each episode's 600 s equilibrium "
+        "window (default, as the paper and `queries summary`) or every cell after loading",
     )
     report.set_defaults(func=cmd_report)
 

@@ -302,6 +302,30 @@ def idm_check(points: pl.DataFrame) -> pl.DataFrame:
     )
 
 
+def idm_check_by_density(points: pl.DataFrame) -> pl.DataFrame:
+    """Per class and single-class ring, from `idm_points`: the ring's nominal density
+    [veh/mile/lane] (its scenario name), cells, episodes, the cells' mean measured density
+    [veh/mile/lane], mean simulated and model speeds, mean error (simulated − model) and MAE
+    [m/s]. The model's speed is taken at each cell's own density, then averaged."""
+    err = pl.col("u_mps") - pl.col("model_u_mps")
+    return (
+        points.with_columns(
+            density_vpm=pl.col("scenario").str.extract(r"^d([0-9]+)_", 1).cast(pl.Int64)
+        )
+        .group_by("cls", "scenario", "density_vpm")
+        .agg(
+            cells=pl.len(),
+            episodes=pl.col("episode").n_unique(),
+            rho_vpm=pl.col("rho_vpm").mean(),
+            u_mps=pl.col("u_mps").mean(),
+            model_u_mps=pl.col("model_u_mps").mean(),
+            mean_error_mps=err.mean(),
+            mae_mps=err.abs().mean(),
+        )
+        .sort(["cls", "density_vpm"], descending=[True, False])
+    )
+
+
 def nominal_curves(game: Game, step_vpm: float = 0.5) -> pl.DataFrame:
     """u_i(k) per class from 0 to the jam density, for drawing beside `idm_points`."""
     parts = []

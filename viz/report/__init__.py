@@ -19,14 +19,17 @@ from pathlib import Path
 
 import duckdb
 
+from queries.game.data import WINDOWS
 from viz.report import figures_attainment as attainment
 from viz.report import figures_dynamics as dynamics
 from viz.report import figures_game as game
 from viz.report import figures_mechanism as mechanism
 from viz.report.context import Context, Figure
+from viz.report.headline import FAILED_STYLE, headline_html
 from viz.report.page import render
-from viz.report.style import fmt, pct
 from viz.sources import Missing
+
+__all__ = ["FAILED_STYLE", "FIGURES", "PNG_SCALE", "Report", "headline_html", "write_report"]
 
 PNG_SCALE = 2  # PNG pixels per chart pixel: sharp on high-density screens and in print
 
@@ -35,6 +38,12 @@ FIGURES: tuple[tuple[str, str, Callable[[Context], Figure | Missing], str], ...]
     ("reward", "DRL training reward curves", attainment.reward_curves, "fig:reward"),
     ("pareto", "Attainment of Pareto efficiency", attainment.pareto_attainment, "fig:Pareto"),
     ("idm", "Speed–density: simulation against the IDM", game.idm_fit, "fig:u_k_IDM"),
+    (
+        "idm_error",
+        "The game model's nominal speeds against the single-class rings",
+        game.idm_error,
+        "fig:u_k_IDM",
+    ),
     ("lambda", "Optimal surplus split factor", game.lambda_loss, "fig:optimal_lambda"),
     ("first_order", "First-order comparison with the game", game.first_order, "fig:first_order"),
     (
@@ -117,125 +126,6 @@ def _meta_html(ctx: Context) -> str:
     )
 
 
-FAILED_STYLE = "color: #d62728; font-weight: bold"  # a failed training, in red words
-
-
-def _headline_html(ctx: Context) -> str:
-    """The `queries summary` figures beside the paper's, as a table: a failed training in red
-    above it, the Pareto verdict over every scenario, λ* flagged on a bound, the model's figures
-    labelled as the model's, every unit stated."""
-    h = ctx.headline
-    if isinstance(h, Missing):
-        return (
-            "<h2>Headline figures</h2><p class='missing'>No headline figures: "
-            f"<code>{html.escape(h.relation)}</code>: {html.escape(h.why)}.</p>"
-        )
-    lam = h.get("lambda") or {}
-    paper = h.get("paper", {})
-    policy = h["policy_check"]
-    failed = policy["status"] == "failed"
-    mae = " / ".join(fmt(lam.get(f"mae_{c}_mph")) for c in ("hv", "av", "weighted"))
-    lam_text = fmt(lam.get("lam"), 4) + (f" ({lam['note']})" if lam.get("note") else "")
-    pareto = h["pareto"]
-    rows = [
-        ("policy check: trained DQN against keep and random (AV reward)", policy["line"], "—"),
-        (
-            f"Pareto verdict over all {pareto['n_scenarios']} scenarios "
-            f"({pareto['n_judged']} judged)",
-            pareto["verdict"],
-            f"established at τ = {pct(paper.get('pareto_min_tau', {}).get('both'))}",
-        ),
-    ]
-    paper_tau = paper.get("pareto_min_tau", {})
-    for key, label in (("HV", "HVs"), ("AV", "AVs"), ("both", "both classes")):
-        rows.append(
-            (
-                f"smallest τ with {label} Pareto-efficient in every scenario "
-                "[% below no-control speed]",
-                pct(pareto["min_tau"].get(key)),
-                pct(paper_tau.get(key)),
-            )
-        )
-    rows += [
-        (
-            "surplus split λ* (HVs' share, fraction of the surplus)",
-            lam_text,
-            fmt(paper.get("lambda"), 4),
-        ),  # fmt: skip
-        (
-            f"loss L(λ*) [{lam.get('loss_unit', '')}] (the curve: figure “Optimal surplus split "
-            "factor”)",
-            fmt(lam.get("loss")),
-            "—",
-        ),
-        (
-            f"MAE HV / AV / weighted of the λ fit [mph] (paper: {paper.get('mae_unit')}, its "
-            "text states no unit)",
-            mae,
-            " / ".join(fmt(v) for v in paper.get("mae", [])),
-        ),
-    ]
-    for share, gain in sorted((h.get("max_flow_gain_vph_lane") or {}).items()):
-        rows.append(
-            (
-                f"max-flow gain at {share} % AV, simulated: DRL − no control [veh/h/lane]",
-                fmt(gain.get("sim_binned"), 3),
-                fmt(gain.get("paper"), 3),
-            )
-        )
-        rows.append(
-            (
-                f"the game model's max CR − max 1-pipe flow at {share} % AV [veh/h/lane]",
-                fmt(gain.get("model"), 3),
-                "—",
-            )
-        )
-    keys = ("slope", "intercept", "p_value", "r", "n")
-    paper_reg = paper.get("surplus_vs_gain", {})
-    for label, reg, ref in (
-        (
-            f"per {h.get('surplus_level')} (p: see the caveat above)",
-            h.get("surplus_vs_gain"),
-            paper_reg,
-        ),  # fmt: skip
-        ("per eval episode", h.get("surplus_vs_gain_episodes"), {}),
-    ):
-        rows.append(
-            (
-                f"surplus [%] on spatial organisation gain, {label}: slope / intercept / p / r / n",
-                " / ".join(fmt((reg or {}).get(k)) for k in keys),
-                " / ".join(fmt(ref.get(k)) for k in keys),
-            )
-        )
-
-    def row_html(a: str, b: str, c: str) -> str:
-        style = f" style='{FAILED_STYLE}'" if failed and b == policy["line"] else ""
-        return (
-            f"<tr{style}><td>{html.escape(a)}</td><td>{html.escape(b)}</td>"
-            f"<td>{html.escape(c)}</td></tr>"
-        )
-
-    body = "".join(row_html(*r) for r in rows)
-    fitted = [sc for sc, n in h["cells_per_scenario"]["eval"].items() if n]
-    left = [sc for sc, n in h["cells_per_scenario"]["eval"].items() if not n]
-    notes = [
-        f"Window {h.get('window')}: {h.get('window_is')}.",
-        "λ fitted on the eval cells of "
-        + (", ".join(fitted) or "no scenario")
-        + (f"; none in the window from {', '.join(left)}." if left else "."),
-    ]
-    if h.get("surplus_vs_gain"):
-        notes.append(f"Caveat: {h['surplus_vs_gain']['caveat']}.")
-    banner = f"<p style='{FAILED_STYLE}'>{html.escape(policy['line'])}</p>" if failed else ""
-    return (
-        f"<h2>Headline figures</h2>{banner}<p class='note'>As <code>python -m queries summary"
-        " --json</code> gives them. "
-        + " ".join(html.escape(n) for n in notes)
-        + "</p><table><thead><tr><th>figure</th><th>this run</th><th>paper</th></tr></thead>"
-        f"<tbody>{body}</tbody></table>"
-    )
-
-
 def write_report(
     con: duckdb.DuckDBPyConnection,
     run: str,
@@ -243,19 +133,24 @@ def write_report(
     png: bool = False,
     idm_run: str | None = None,
     episode: str | None = None,
+    window: str = "equilibrium",
 ) -> Report:
     """Build every figure of `run` and write the report under `out/<run>/`.
 
-    `idm_run`: the run whose single-class rings the IDM figure draws (default `run`);
-    `episode`: "SCENARIO/EPISODE" of the per-episode figures (default: the first eval episode).
+    `idm_run`: the run whose single-class rings the IDM figures draw (default `run`);
+    `episode`: "SCENARIO/EPISODE" of the per-episode figures (default: the first eval episode);
+    `window`: the Edie cells of the game figures and the headline, "equilibrium" (each
+    episode's 600 s equilibrium window, as the paper and `queries summary`) or "loaded".
     """
+    if window not in WINDOWS:
+        raise LookupError(f"--window {window!r}: must be one of {', '.join(WINDOWS)}")
     if idm_run is not None and idm_run != run:
         known = {r for (r,) in con.execute("select run from runs").fetchall()}
         if idm_run not in known:
             raise LookupError(
                 f"--idm-run {idm_run!r}: no such run; runs: {', '.join(sorted(known))}"
             )
-    ctx = Context(con, run, idm_run=idm_run, episode=episode)
+    ctx = Context(con, run, idm_run=idm_run, episode=episode, window=window)
     if episode is not None:
         dynamics.chosen_episode(ctx)  # a bad --episode stops here, before anything is written
     if not ctx.phases:
@@ -287,8 +182,7 @@ def write_report(
             report.files.append(_write(folder / "figures" / f"{key}.png", image))
             svg = vl_convert.vegalite_to_svg(spec)
             report.files.append(_write(folder / "figures" / f"{key}.svg", svg))
-    page = render(
-        f"ringlake report: run {run}", _meta_html(ctx), _headline_html(ctx), sections, specs
-    )
+    policy, headline = headline_html(ctx)
+    page = render(f"ringlake report: run {run}", policy, _meta_html(ctx), headline, sections, specs)
     report.files.append(_write(report.index, page))
     return report

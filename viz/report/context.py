@@ -39,6 +39,9 @@ class Context:
     run: str
     idm_run: str | None = None  # the run whose single-class rings the IDM figure checks
     episode: str | None = None  # the time-space diagram's "SCENARIO/EPISODE" (None: first eval)
+    # the Edie cells the game benchmark reads: each episode's equilibrium window, as the paper
+    # and `queries summary` (default), or every cell after loading (`--window loaded`)
+    window: str = "equilibrium"
     # The rows of the figure being built, by name: a chart refers to its data by name, so that
     # Altair validates the chart without walking every data row (which is most of the time).
     datasets: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
@@ -89,12 +92,12 @@ class Context:
     def benchmark(self) -> Benchmark | Missing:
         """The run's `queries.game.headline.Benchmark`, or a `Missing` saying why there is none."""
         return self.need(phases=("eval", "baseline")) or benchmark(
-            self.con, self.run, idm_run=self.idm_run
+            self.con, self.run, idm_run=self.idm_run, window=self.window
         )
 
     @functools.cached_property
     def headline(self) -> dict[str, Any] | Missing:
-        """The `python -m queries summary --json` object of the run."""
+        """The `python -m queries summary --json` object of the run (the same window)."""
         b = self.benchmark
         if isinstance(b, Missing):
             return b

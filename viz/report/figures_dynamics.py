@@ -46,14 +46,16 @@ def _profile_value(ctx: Context, path: str) -> float:
 
 
 def _binned(ctx: Context, relation: str, columns: tuple[str, ...]) -> pl.DataFrame:
-    """Per scenario, phase and `BIN_S` bin: the mean of `columns` over the phase's episodes."""
+    """Per scenario with eval episodes (not, e.g., a run's single-class rings), phase and `BIN_S`
+    bin: the mean of `columns` over the phase's episodes."""
     means = ", ".join(f"avg({c}) as {c}" for c in columns)
     return ctx.frame(
         f"select scenario, phase, floor(t / ?) * ? as t, {means}, "
         "count(distinct episode) as episodes "
         f"from {relation} where run = ? and phase in ('eval', 'baseline') "
+        "and scenario in (select scenario from episodes where run = ? and phase = 'eval') "
         "group by all order by all",
-        [BIN_S, BIN_S, ctx.run],
+        [BIN_S, BIN_S, ctx.run, ctx.run],
     ).with_columns(series=pl.col("phase").replace_strict(PHASE_LABELS))
 
 

@@ -14,6 +14,14 @@ import numpy as np
 import polars as pl
 
 from queries import paper
+from queries.game.compare import idm_check_by_density
+from queries.game.headline import (
+    CELL_CAVEAT,
+    LOSS_UNIT,
+    av_percent,
+    episode_regression,
+    lambda_flags,
+)
 from queries.units import MPS_PER_MPH
 from viz.report.context import Context, Figure
 from viz.report.style import (
@@ -25,6 +33,7 @@ from viz.report.style import (
     HV_COLOR,
     PHASE_LABELS,
     SPEED_TITLE,
+    WARN_COLOR,
     fmt,
     scenario_parts,
     thin,
@@ -128,10 +137,10 @@ def first_order(ctx: Context) -> Figure | Missing:
     b = ctx.benchmark
     if isinstance(b, Missing):
         return b
-    drl, model = "simulation (DRL)", "model (λ*)"
+    drl, model = "simulation (DRL)", "the game model (λ*)"
     panels = [
         Panel("(a) 1-pipe speed", "sim_u_star_mps", "simulation (no control)",
-              "model_u_star_mps", "model u*", SPEED_TITLE, True),
+              "model_u_star_mps", "the game model: u*", SPEED_TITLE, True),
         Panel("(b) HV speed", "sim_u_hv_mps", drl, "model_u_hv_mps", model, SPEED_TITLE, True),
         Panel("(c) AV speed", "sim_u_av_mps", drl, "model_u_av_mps", model, SPEED_TITLE, True),
         Panel("(d) HV flow", "sim_q_hv_vph_lane", drl, "model_q_hv_vph_lane", model,
@@ -161,7 +170,7 @@ def second_order_differences(ctx: Context) -> Figure | Missing:
     b = ctx.benchmark
     if isinstance(b, Missing):
         return b
-    drl, model = "simulation (DRL)", "model (λ*)"
+    drl, model = "simulation (DRL)", "the game model (λ*)"
     panels = [
         Panel("(a) HV − AV speed", "sim_du_hv_av_mps", drl, "model_du_hv_av_mps", model,
               "HV − AV speed [mph]", True),
@@ -184,7 +193,7 @@ def second_order_improvements(ctx: Context) -> Figure | Missing:
     b = ctx.benchmark
     if isinstance(b, Missing):
         return b
-    drl, model = "simulation (DRL − no control)", "model (2-pipe − 1-pipe)"
+    drl, model = "simulation (DRL − no control)", "the game model (2-pipe − 1-pipe)"
     panels = [
         Panel("(a) HV speed improvement", "sim_speed_gain_hv_mps", drl,
               "model_speed_gain_hv_mps", model, "speed gain [mph]", True),
@@ -279,7 +288,9 @@ def idm_fit(ctx: Context) -> Figure | Missing:
                 y="speed_mph:Q",
                 tooltip=[
                     alt.Tooltip("rho_vpm:Q", title="k [veh/mile/lane]", format=".1f"),
-                    alt.Tooltip("speed_mph:Q", title=f"IDM u_{cls}(k) [mph]", format=".2f"),
+                    alt.Tooltip(
+                        "speed_mph:Q", title=f"the game model's IDM u_{cls}(k) [mph]", format=".2f"
+                    ),
                 ],
             )
         )
@@ -297,9 +308,10 @@ def idm_fit(ctx: Context) -> Figure | Missing:
     return Figure(
         "idm",
         "Speed–density: simulation against the IDM",
-        "Per class, the IDM equilibrium speed u_i(k) with the simulation's parameters (black) "
-        "and the class's mean speed in each no-control Edie cell against the cell's total "
-        "density (points; single-class rings where the run has them). "
+        "Per class, the game model's nominal speed u_i(k), the IDM equilibrium with the "
+        "simulation's parameters (black line), and the class's mean speed in each no-control "
+        f"Edie cell ({b.window} window) against the cell's total density (points; single-class "
+        "rings where the run has them). "
         + (
             check + f" (run {idm_run})."
             if check
@@ -311,22 +323,127 @@ def idm_fit(ctx: Context) -> Figure | Missing:
     )
 
 
+def _single_class_rings(ctx: Context, run: str) -> list[str]:
+    """The single-class scenarios (`_av0`, `_av100`) of `run` with committed baseline episodes."""
+    rows = ctx.con.execute(
+        "select distinct scenario from episodes where run = ? and phase = 'baseline' order by 1",
+        [run],
+    ).fetchall()
+    return [s for (s,) in rows if av_percent(s) in (0, 100)]
+
+
+def idm_error(ctx: Context) -> Figure | Missing:
+    """The game model's nominal speed u_i(k) against each single-class ring: error per density."""
+    b = ctx.benchmark
+    if isinstance(b, Missing):
+        return b
+    idm_run = ctx.idm_run or ctx.run
+    rings = _single_class_rings(ctx, idm_run)
+    per = idm_check_by_density(b.idm_points)
+    if per.is_empty():
+        why = (
+            f"none of the single-class rings of run {idm_run!r} ({', '.join(rings)}) has an Edie "
+            f"cell in the {b.window} window"
+            if rings
+            else f"run {idm_run!r} has no single-class ring (`_av0`, `_av100` baseline episodes): "
+            "add `[idm] scenarios` to the profile or pass `--idm-run`"
+        )
+        return Missing("single-class rings", why)
+    drawn = per.with_columns(
+        error_mph=pl.col("mean_error_mps") / MPS_PER_MPH,
+        mae_mph=pl.col("mae_mps") / MPS_PER_MPH,
+        u_mph=pl.col("u_mps") / MPS_PER_MPH,
+        model_u_mph=pl.col("model_u_mps") / MPS_PER_MPH,
+    )
+    color = alt.Color(
+        "cls:N",
+        title="ring (class)",
+        scale=alt.Scale(domain=["HV", "AV"], range=[HV_COLOR, AV_COLOR]),
+    )
+    x = alt.X("density_vpm:Q", title="ring density [veh/mile/lane]", scale=alt.Scale(zero=True))
+    base = alt.Chart(ctx.data(drawn)).encode(
+        x=x,
+        y=alt.Y("error_mph:Q", title="simulated − the game model's u_i(k) [mph]"),
+        color=color,
+        tooltip=[
+            alt.Tooltip("scenario:N", title="ring"),
+            alt.Tooltip("density_vpm:Q", title="ring density [veh/mile/lane]"),
+            alt.Tooltip("rho_vpm:Q", title="mean cell density [veh/mile/lane]", format=".2f"),
+            alt.Tooltip("u_mph:Q", title="simulated speed [mph]", format=".2f"),
+            alt.Tooltip("model_u_mph:Q", title="model u_i(k) [mph]", format=".2f"),
+            alt.Tooltip("error_mph:Q", title="mean error [mph]", format=".2f"),
+            alt.Tooltip("mae_mph:Q", title="MAE [mph]", format=".2f"),
+            alt.Tooltip("cells:Q", title="Edie cells"),
+        ],
+    )
+    zero = (
+        alt.Chart(ctx.data(pl.DataFrame({"y": [0.0]}))).mark_rule(color="#555555").encode(y="y:Q")
+    )
+    chart = alt.layer(
+        zero, base.mark_line(point=alt.OverlayMarkDef(size=60, filled=True))
+    ).properties(width=520, height=260)
+    rows = "".join(
+        f"<tr><td>{r['cls']}</td><td>{r['scenario']}</td><td>{r['density_vpm']}</td>"
+        f"<td>{fmt(r['rho_vpm'])}</td><td>{r['cells']}</td><td>{r['episodes']}</td>"
+        f"<td>{fmt(r['u_mph'])} ({fmt(r['u_mps'])})</td>"
+        f"<td>{fmt(r['model_u_mph'])} ({fmt(r['model_u_mps'])})</td>"
+        f"<td>{fmt(r['error_mph'])} ({fmt(r['mean_error_mps'])})</td>"
+        f"<td>{fmt(r['mae_mph'])} ({fmt(r['mae_mps'])})</td></tr>"
+        for r in drawn.to_dicts()
+    )
+    absent = sorted(set(rings) - set(per["scenario"].to_list()))
+    table = (
+        "<table><thead><tr><th>class</th><th>ring</th><th>density [veh/mile/lane]</th>"
+        "<th>mean cell density [veh/mile/lane]</th><th>Edie cells</th><th>episodes</th>"
+        "<th>simulated speed [mph] ([m/s])</th><th>the game model's u_i(k) [mph] ([m/s])</th>"
+        "<th>error, simulated − model [mph] ([m/s])</th><th>MAE [mph] ([m/s])</th></tr></thead>"
+        f"<tbody>{rows}</tbody></table>"
+        + (
+            f"<p class='note'>No cell in the {b.window} window from {', '.join(absent)} "
+            "(a ring that never reaches the equilibrium criteria adds none; "
+            "<code>--window loaded</code> takes every cell after loading).</p>"
+            if absent
+            else ""
+        )
+    )
+    return Figure(
+        "idm_error",
+        "The game model's nominal speeds against the single-class rings",
+        "Per single-class ring of run "
+        f"{idm_run} (HV-only: class 1, AV-only: class 2), the mean over its no-control Edie cells "
+        f"({b.window} window) of the simulated class speed minus the game model's nominal IDM "
+        "speed u_i(k) at the cell's density (the model's equilibrium with the simulation's IDM "
+        "parameters); negative: the ring is slower than the model. The table gives both speeds "
+        "and the error per density in mph and m/s.",
+        chart,
+        table,
+    )
+
+
 def lambda_loss(ctx: Context) -> Figure | Missing:
+    """The loss L(λ) over [0, 1] with λ* (the paper's figure), flagged when λ* is on a bound."""
     b = ctx.benchmark
     if isinstance(b, Missing):
         return b
     if b.fit is None:
-        return Missing("λ fit", "no density pair with both classes in the eval cells")
+        return Missing(
+            "λ fit", f"no density pair with both classes in the eval cells of the {b.window} window"
+        )
     fit = b.fit
+    flags = lambda_flags(fit)
     curve = fit.curve()
     rules = pl.DataFrame({"lam": [fit.lam, paper.LAMBDA], "which": ["λ* (this run)", "λ* (paper)"]})
+    loss_title = f"loss L(λ) [{LOSS_UNIT}]"
     line = (
         alt.Chart(ctx.data(curve, 6))
         .mark_line(color="black")
         .encode(
             x=alt.X("lam:Q", title="surplus split factor λ (HVs' share of the surplus)"),
-            y=alt.Y("loss:Q", title="loss L(λ) [(m/s)²]", scale=alt.Scale(zero=False)),
-            tooltip=[alt.Tooltip("lam:Q", format=".3f"), alt.Tooltip("loss:Q", format=",.3f")],
+            y=alt.Y("loss:Q", title=loss_title, scale=alt.Scale(zero=False)),
+            tooltip=[
+                alt.Tooltip("lam:Q", title="λ", format=".3f"),
+                alt.Tooltip("loss:Q", title=loss_title, format=",.3f"),
+            ],
         )
     )
     marks = (
@@ -345,15 +462,23 @@ def lambda_loss(ctx: Context) -> Figure | Missing:
             tooltip=[alt.Tooltip("which:N"), alt.Tooltip("lam:Q", format=".4f")],
         )
     )
-    chart = alt.layer(line, marks).properties(width=520, height=280)
+    flag = ""
+    if flags["note"]:
+        where = f"λ* = {fmt(fit.lam, 4)} on the bound λ = {fmt(flags['bound'])} of [0, 1]"
+        flag = (where if flags["on_bound"] else f"λ* = {fmt(fit.lam, 4)}") + f": {flags['note']}"
+    title = alt.TitleParams(flag or " ", color=WARN_COLOR, fontSize=13, anchor="start")
+    chart = alt.layer(line, marks).properties(width=520, height=280, title=title)
     return Figure(
         "lambda",
         "Optimal surplus split factor",
-        f"The loss between DRL class speeds and the game's over λ ∈ [0, 1], on {fit.pairs} "
-        f"density pairs: λ* = {fmt(fit.lam, 4)} (paper {paper.LAMBDA}); MAE HV "
+        (f"{flag.upper()[:1]}{flag[1:]}. " if flag else "")
+        + f"The loss L(λ) [{LOSS_UNIT}] between the DRL class speeds and the game model's over "
+        f"λ ∈ [0, 1], on {fit.pairs} density pairs of the eval cells ({b.window} window), "
+        "L(λ) = Σ over pairs of [Σ_i w_i·|ū_i − û_i(λ)|]², speeds in m/s: λ* = "
+        f"{fmt(fit.lam, 4)} (paper {paper.LAMBDA}); MAE HV "
         f"{fmt(fit.mae_hv_mps / MPS_PER_MPH)} mph, AV {fmt(fit.mae_av_mps / MPS_PER_MPH)} mph, "
-        f"weighted {fmt(fit.mae_weighted_mps / MPS_PER_MPH)} mph (paper "
-        + ", ".join(f"{paper.MAE_MPS[k]:.2f}" for k in ("HV", "AV", "weighted"))
+        f"weighted {fmt(fit.mae_weighted_mps / MPS_PER_MPH)} mph (paper, read as mph: "
+        + ", ".join(f"{paper.MAE_MPH[k]:.2f}" for k in ("HV", "AV", "weighted"))
         + ").",
         chart,
     )
@@ -371,12 +496,13 @@ def fundamental_diagrams(ctx: Context) -> Figure | Missing:
         "q_vph_lane",
         series=pl.col("phase").replace_strict(PHASE_LABELS, default=pl.col("phase")),
     )
-    shares = sorted(points["av_percent"].unique().to_list())
+    # the paper's panels are the mixed shares; a run's single-class rings are the IDM figures'
+    shares = sorted(s for s in points["av_percent"].unique().to_list() if 0 < s < 100)
     if not shares:
-        return Missing("fundamental diagrams", "no eval or baseline Edie cells")
+        return Missing("fundamental diagrams", "no mixed-traffic eval or baseline Edie cells")
     curve_names = {
-        "q_cr_vph_lane": "model: collective rationality",
-        "q_one_pipe_vph_lane": "model: 1-pipe (fully mixed)",
+        "q_cr_vph_lane": "the game model: collective rationality",
+        "q_one_pipe_vph_lane": "the game model: 1-pipe (fully mixed)",
     }
     curves = fd.curves.unpivot(
         index=["av_percent", "rho_vpm"], on=list(curve_names), variable_name="curve",
@@ -453,17 +579,20 @@ def fundamental_diagrams(ctx: Context) -> Figure | Missing:
     )
     table = (
         "<table><thead><tr><th>AV share</th><th>max flow, DRL</th><th>max flow, no control</th>"
-        "<th>gain (simulation)</th><th>gain (model)</th><th>gain (paper)</th></tr></thead>"
+        "<th>gain, simulated (DRL − no control)</th>"
+        "<th>the game model's max CR − max 1-pipe flow</th><th>gain, paper (simulated)</th>"
+        "</tr></thead>"
         f"<tbody>{rows}</tbody></table><p class='note'>Maximum flows [veh/h/lane] are the "
         "largest mean flow over 1 veh/mile/lane density bins holding enough cells.</p>"
     )
     return Figure(
         "fundamental",
         "Fundamental diagrams per AV share",
-        "Flow against total density of the Edie cells (points: DRL control red, no control "
-        "blue) with the game's collective-rationality (black) and fully mixed 1-pipe (grey) "
-        "curves along the share's density ray; the table sets the maximum-flow improvements "
-        "beside the paper's." + "".join(dict.fromkeys(notes)),
+        f"Flow against total density of the Edie cells ({b.window} window; points: DRL "
+        "control red, no control blue) with the game model's collective-rationality (black) "
+        "and fully mixed 1-pipe (grey) curves along the share's density ray; the table sets "
+        "the simulated maximum-flow improvements beside the paper's (also simulated) and the "
+        "game model's own figure." + "".join(dict.fromkeys(notes)),
         chart,
         table,
     )
@@ -476,6 +605,14 @@ def surplus_vs_gain(ctx: Context) -> Figure | Missing:
     if b.regression is None or b.surplus.is_empty():
         return Missing("surplus regression", "too few eval cells with a spatial organisation gain")
     reg = b.regression
+    episodes = episode_regression(b.surplus)
+    per_episode = (
+        "On one point per eval episode (its mean gain and mean surplus; episodes are "
+        f"independent runs): slope {fmt(episodes.slope)}, intercept {fmt(episodes.intercept)}, "
+        f"p = {fmt(episodes.p_value, 2)}, r = {fmt(episodes.r, 2)}, n = {episodes.n}."
+        if episodes is not None
+        else "Too few eval episodes for the regression on one point per episode."
+    )
     pts = b.surplus.filter(pl.col("gain").is_not_null() & pl.col("surplus_pct").is_not_null())
     pts = pts.with_columns(
         av_share=pl.Series([scenario_parts(name)[1] for name in pts["scenario"]], dtype=pl.Int64)
@@ -492,8 +629,8 @@ def surplus_vs_gain(ctx: Context) -> Figure | Missing:
         alt.Chart(ctx.data(drawn))
         .mark_circle(opacity=0.5)
         .encode(
-            x=alt.X("gain:Q", title="improvement of spatial organisation ΔM"),
-            y=alt.Y("surplus_pct:Q", title="predicted cooperation surplus [%]"),
+            x=alt.X("gain:Q", title="improvement of spatial organisation ΔM [dimensionless]"),
+            y=alt.Y("surplus_pct:Q", title="the game model's cooperation surplus [%]"),
             size=alt.Size(
                 "rho_vpm:Q", title="total density [veh/mile/lane]", scale=alt.Scale(range=[8, 120])
             ),
@@ -519,10 +656,11 @@ def surplus_vs_gain(ctx: Context) -> Figure | Missing:
     return Figure(
         "surplus",
         "Cooperation surplus against spatial organisation gain",
-        f"One point per eval Edie cell (size: total density): the game's cooperation surplus at "
-        f"the cell's class densities against the mean spatial organisation gain over its steps, "
-        f"with the least-squares line: slope {fmt(reg.slope)}, intercept {fmt(reg.intercept)}, "
-        f"p = {fmt(reg.p_value, 2)}, Pearson r = {fmt(reg.r, 2)}, n = {reg.n} (paper: 2.34, 3.18, "
-        "p ≈ 0, r = 0.53)." + note,
+        f"One point per eval Edie cell ({b.window} window; size: total density): the game "
+        "model's cooperation surplus at the cell's class densities against the mean spatial "
+        "organisation gain over its steps, with the least-squares line: slope "
+        f"{fmt(reg.slope)} % per unit ΔM, intercept {fmt(reg.intercept)} %, p = "
+        f"{fmt(reg.p_value, 2)}, Pearson r = {fmt(reg.r, 2)}, n = {reg.n} (paper: 2.34, 3.18, "
+        f"p ≈ 0, r = 0.53). Caveat: {CELL_CAVEAT}. {per_episode}" + note,
         chart,
     )

@@ -9,31 +9,38 @@ import polars as pl
 
 from queries.significance import lane_change_significance
 from viz.report.context import Context, Figure
-from viz.report.style import PHASE_LABELS, PHASE_SCALE, fmt, scenario_parts
+from viz.report.style import POLICY_LABELS, POLICY_SCALE, fmt, scenario_parts
 from viz.sources import Missing
 
 ALL_SCENARIOS = "all scenarios"
-BAR_W = 0.42  # width of a phase's bar, of the unit slot of one lane-change count
+BAR_SLOT = 0.84  # the policies' bars together, of the unit slot of one lane-change count
 CLASS_LABELS = {"ALL": "system", "HV": "HV", "AV": "AV"}
+CLASS_ORDER = {c: i for i, c in enumerate(CLASS_LABELS)}
 
 
 def lane_change_frequency(ctx: Context) -> Figure | Missing:
-    """Distributions of lane changes per vehicle, DRL against baseline (paper, Fig. "LC")."""
+    """Distributions of lane changes per vehicle, DRL against no control (paper, Fig. "LC") and
+    against the comparators keep and random, on the scenarios with eval episodes."""
     missing = ctx.need(phases=("eval", "baseline"))
     if missing:
         return missing
     freq = ctx.frame(
         "select scenario, phase, cls, lane_changes, count(*) as vehicles "
-        "from lane_change_freq(from_s := ?) where run = ? and phase in ('eval', 'baseline') "
+        "from lane_change_freq(from_s := ?) where run = ? "
+        "and phase in ('eval', 'baseline', 'keep', 'random') "
+        "and scenario in (select scenario from episodes where run = ? and phase = 'eval') "
         "group by all order by all",
-        [ctx.loading_s, ctx.run],
+        [ctx.loading_s, ctx.run, ctx.run],
     )
     # the system panel: both classes together, as the paper's left panel
     system = freq.group_by("scenario", "phase", "lane_changes").agg(pl.col("vehicles").sum())
+    phases = [p for p in POLICY_LABELS if p in set(freq["phase"].to_list())]
+    width = BAR_SLOT / len(phases)
     freq = pl.concat(
         [freq, system.with_columns(cls=pl.lit("ALL")).select(freq.columns)], how="vertical"
     ).with_columns(
-        series=pl.col("phase").replace_strict(PHASE_LABELS),
+        series=pl.col("phase").replace_strict(POLICY_LABELS),
+        slot=pl.col("phase").replace_strict({p: i for i, p in enumerate(phases)}),
         panel=pl.col("cls").replace_strict(CLASS_LABELS),
         panel_order=pl.col("cls").replace_strict({c: i for i, c in enumerate(CLASS_LABELS)}),
     )
@@ -47,15 +54,16 @@ def lane_change_frequency(ctx: Context) -> Figure | Missing:
         alt.Chart(ctx.data(freq))
         .transform_filter(f"lc_scenario == '{ALL_SCENARIOS}' || datum.scenario == lc_scenario")
         .transform_aggregate(
-            vehicles="sum(vehicles)", groupby=["panel", "panel_order", "series", "lane_changes"]
+            vehicles="sum(vehicles)",
+            groupby=["panel", "panel_order", "series", "slot", "lane_changes"],
         )
         .transform_joinaggregate(total="sum(vehicles)", groupby=["panel", "series"])
         .transform_calculate(share="datum.vehicles / datum.total")
         # a quantitative axis, one unit per count: a count no vehicle had is an empty slot, not
-        # a skipped category; DRL's bar takes the left half of the slot, no control's the right
+        # a skipped category; each policy's bar takes its part of the slot, DRL's the left one
         .transform_calculate(
-            x0=f"datum.lane_changes - (datum.series == '{PHASE_LABELS['eval']}' ? {BAR_W} : 0)",
-            x1=f"datum.lane_changes + (datum.series == '{PHASE_LABELS['eval']}' ? 0 : {BAR_W})",
+            x0=f"datum.lane_changes - {BAR_SLOT / 2} + datum.slot * {width}",
+            x1=f"datum.lane_changes - {BAR_SLOT / 2} + (datum.slot + 1) * {width}",
         )
         .mark_bar(opacity=0.85)
         .encode(
@@ -68,10 +76,10 @@ def lane_change_frequency(ctx: Context) -> Figure | Missing:
             x2="x1:Q",
             y=alt.Y("share:Q", title="share of vehicles", stack=None, axis=alt.Axis(format="%")),
             y2=alt.datum(0),
-            color=alt.Color("series:N", scale=PHASE_SCALE, title=None),
+            color=alt.Color("series:N", scale=POLICY_SCALE, title=None),
             tooltip=[
                 alt.Tooltip("panel:N", title="class"),
-                alt.Tooltip("series:N", title="phase"),
+                alt.Tooltip("series:N", title="policy"),
                 alt.Tooltip("lane_changes:Q", title="lane changes"),
                 alt.Tooltip("vehicles:Q", title="vehicle-episodes"),
                 alt.Tooltip("share:Q", format=".1%"),
@@ -88,33 +96,61 @@ def lane_change_frequency(ctx: Context) -> Figure | Missing:
         "lane_changes",
         "Lane-change frequency, DRL control against no control",
         "Distribution of lane changes per vehicle per episode after the "
-        f"{ctx.loading_s:g} s loading "
-        "period, for the system, HVs and AVs; pick a scenario or pool them. The table gives the "
-        "two-sided Mann–Whitney U test of DRL against no control per class.",
+        f"{ctx.loading_s:g} s loading period, for the system, HVs and AVs, under DRL control, "
+        "no control (LC2013) and, where the run has them, the comparators keep (AVs never ask "
+        "to change lane) and random, on the same seeds; pick a scenario or pool them. The table "
+        "gives the mean per vehicle and the two-sided Mann–Whitney U test of DRL against each "
+        "per class (vehicles of one episode interact, so the p-values are indicative).",
         chart,
         table,
     )
 
 
 def _significance_table(ctx: Context) -> str:
-    records = [
-        r for r in lane_change_significance(ctx.con, from_s=ctx.loading_s) if r["run"] == ctx.run
-    ]
-    if not records:
+    """Per scenario and class: lane changes per vehicle under each policy, and p of DRL
+    against each (`lane_change_significance`, one test per reference phase)."""
+    references = [p for p in ("baseline", "keep", "random") if ctx.phases.get(p)]
+    tests = {
+        ref: {
+            (r["scenario"], r["cls"]): r
+            for r in lane_change_significance(ctx.con, from_s=ctx.loading_s, against=ref)
+            if r["run"] == ctx.run
+        }
+        for ref in references
+    }
+    keys = sorted(
+        {k for per in tests.values() for k in per},
+        key=lambda k: (k[0] != "ALL", k[0], CLASS_ORDER.get(k[1], 3)),
+    )
+    if not keys:
         return "<p class='missing'>No significance test: no class has both phases.</p>"
-    order = {"ALL": 0, "HV": 1, "AV": 2}
-    records.sort(key=lambda r: (r["scenario"] != "ALL", r["scenario"], order.get(r["cls"], 3)))
-    rows = "".join(
-        f"<tr><td>{'all (pooled)' if r['scenario'] == 'ALL' else html.escape(r['scenario'])}</td>"
-        f"<td>{CLASS_LABELS.get(r['cls'], r['cls'])}</td><td>{r['n_eval']}</td>"
-        f"<td>{r['n_baseline']}</td><td>{fmt(r['mean_eval'])}</td><td>{fmt(r['mean_baseline'])}"
-        f"</td><td>{fmt(r['p_value'], 3)}</td><td>{'yes' if r['significant'] else 'no'}</td></tr>"
-        for r in records
+    rows = []
+    for scenario, cls in keys:
+        first = next(per[(scenario, cls)] for per in tests.values() if (scenario, cls) in per)
+        cells = [
+            "all (pooled)" if scenario == "ALL" else html.escape(scenario),
+            CLASS_LABELS.get(cls, cls),
+            f"{first['n_eval']}",
+            fmt(first["mean_eval"]),
+        ]
+        for ref in references:
+            r = tests[ref].get((scenario, cls))
+            cells += (
+                [fmt(r[f"mean_{ref}"]), fmt(r["p_value"], 3) + (" *" if r["significant"] else "")]
+                if r
+                else ["—", "—"]
+            )
+        rows.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    head = "".join(
+        f"<th>mean, {html.escape(POLICY_LABELS[ref])}</th>"
+        f"<th>p, DRL vs {html.escape(POLICY_LABELS[ref])}</th>"
+        for ref in references
     )
     return (
-        "<table><thead><tr><th>scenario</th><th>class</th><th>vehicles, DRL</th>"
-        "<th>vehicles, no control</th><th>mean, DRL</th><th>mean, no control</th><th>p</th>"
-        f"<th>p &lt; 0.05</th></tr></thead><tbody>{rows}</tbody></table>"
+        "<table><thead><tr><th>scenario</th><th>class</th><th>vehicle-episodes, DRL</th>"
+        f"<th>mean, DRL</th>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+        "<p class='note'>Means are lane changes per vehicle per episode after loading; "
+        "* marks p &lt; 0.05 (two-sided Mann–Whitney U with tie correction).</p>"
     )
 
 

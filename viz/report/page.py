@@ -27,6 +27,9 @@ th, td { border-bottom: 1px solid #e4e4e4; padding: 0.25rem 0.7rem; text-align: 
 th:first-child, td:first-child { text-align: left; }
 nav ol { columns: 2; font-size: 0.95rem; }
 .chart { margin: 0.5rem 0; }
+.policy-line, .pareto-line, .lambda-flag { font-size: 1.05rem; max-width: 75rem; }
+td.caveat { text-align: left; color: #b35900; font-style: italic; }
+table.headline td:nth-child(2) { max-width: 40rem; }
 """
 
 LOADER = """
@@ -73,12 +76,14 @@ def _json_in_script(value: Any) -> str:
 
 def render(
     title: str,
+    policy_html: str,
     meta_html: str,
     headline_html: str,
     sections: list[tuple[str, str, Any]],
     specs: dict[str, dict],
 ) -> str:
-    """The page. `sections`: (key, title, Figure or Missing) in reading order."""
+    """The page. `sections`: (key, title, Figure or Missing) in reading order; the policy check
+    comes first, under the title, so that a failed training is the first thing read."""
     esc = html.escape
     toc = "".join(
         f"<li><a href='#fig-{key}'>{esc(name)}</a>"
@@ -107,6 +112,7 @@ def render(
             f"<script>{javascript_bundle()}</script>",
             "</head><body>",
             f"<h1>{esc(title)}</h1>",
+            policy_html,
             meta_html,
             headline_html,
             f"<nav><h2>Figures</h2><ol>{toc}</ol></nav>",

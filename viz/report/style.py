@@ -14,9 +14,15 @@ HV_COLOR = "#2ca02c"  # green
 CLASS_SCALE = alt.Scale(domain=["AV", "HV", "ALL"], range=[AV_COLOR, HV_COLOR, "#555555"])
 DRL_COLOR = "#d62728"  # the paper's fundamental diagrams: DRL control red, no control blue
 BASELINE_COLOR = "#1f77b4"
+WARN_COLOR = "#b35900"  # words that qualify a figure: a λ* on a bound, a verdict not established
 PHASE_LABELS = {"eval": "DRL control", "baseline": "no control"}
 PHASE_SCALE = alt.Scale(
     domain=[PHASE_LABELS["eval"], PHASE_LABELS["baseline"]], range=[DRL_COLOR, BASELINE_COLOR]
+)
+# the policies an eval (DRL) episode is compared with on the same seeds
+POLICY_LABELS = PHASE_LABELS | {"keep": "keep (never change lane)", "random": "random changes"}
+POLICY_SCALE = alt.Scale(
+    domain=list(POLICY_LABELS.values()), range=[DRL_COLOR, BASELINE_COLOR, "#7f7f7f", "#ff9f1c"]
 )
 PARETO_SCALE = alt.Scale(
     domain=["Pareto-efficient", "not Pareto-efficient", "not judged"],
