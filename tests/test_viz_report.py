@@ -411,3 +411,124 @@ def test_time_space_draws_the_chosen_episode_beside_its_twin(
                   "d25_av50/9", "--out", str(tmp_path / "bad"), check=False)  # fmt: skip
     assert bad.returncode == 2 and "--episode d25_av50/9" in bad.stderr
     assert not (tmp_path / "bad").exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# The honest top of the report on a hand-built lake whose verdicts are known by construction
+
+
+def _rewarded(steps: dict[float, list[dict]]) -> dict[float, list[dict]]:
+    """The same steps with every AV acting (action 0) and rewarded its speed [m/s] each step."""
+    return {
+        t: [v | ({"action": 0, "reward": v["speed_mps"]} if v["cls"] == "AV" else {}) for v in vs]
+        for t, vs in steps.items()
+    }
+
+
+@pytest.fixture(scope="module")
+def honest(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """d40_av50 settles and its DQN loses to keep; d70_av50's eval episode never settles and its
+    DQN beats keep and random. AV reward per episode (two AVs, t = 100..130 s, 1 m/s outside the
+    window 100-119 s): DQN 20·2·9.75 + 11·2·1 = 412, keep 422, random 382 in d40_av50."""
+    from test_queries_handbuilt import RING_M, RUN, HandLake, _profile, _settled_episode
+
+    from lake.writer import write_run
+
+    root = tmp_path_factory.mktemp("honest") / "lake"
+    hand = HandLake.__new__(HandLake)
+    hand.root, hand.ring_m = root, RING_M
+    profile = _profile(RING_M)
+    profile["vehicles"] |= {"hv_max_speed_mps": [17.5, 25.0], "av_max_speed_mps": [21.0, 30.0]}
+    write_run(root, RUN, profile)
+    for phase, scenario, seed, av_mps, spread in (
+        ("eval", "d40_av50", 1, 9.75, True),
+        ("keep", "d40_av50", 1, 10.0, True),
+        ("random", "d40_av50", 1, 9.0, True),
+        ("eval", "d70_av50", 2, 10.0, False),
+        ("keep", "d70_av50", 2, 9.0, False),
+        ("random", "d70_av50", 2, 8.0, False),
+    ):
+        hand.episode(
+            phase, scenario, 0, _rewarded(_settled_episode(av_mps, 10.0, spread)), seed=seed
+        )
+    for scenario, seed in (("d40_av50", 1), ("d70_av50", 2)):
+        hand.episode("baseline", scenario, 0, _settled_episode(10.0, 10.0), seed=seed)
+    hand.connect().close()  # the catalog, with every relation
+    return root
+
+
+def test_report_of_a_failed_training_says_so_in_red_first(honest: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    run_cli("viz", "report", "--lake", str(honest), "--out", str(out))
+    index = out / "hand" / "index.html"
+    page = Page(tmp_path / "chromium")
+    try:
+        page.send("Page.navigate", url=index.resolve().as_uri())
+        deadline = time.monotonic() + BROWSER_TIMEOUT_S
+        while (
+            page.evaluate("document.body ? document.body.dataset.rendered || null : null") is None
+        ):
+            assert time.monotonic() < deadline, "the report did not finish drawing"
+            time.sleep(0.2)
+        seen = page.evaluate(
+            """(() => {
+                 const first = document.querySelector('h1').nextElementSibling;
+                 const line = first.querySelector('.policy-line');
+                 const rows = Array.from(first.querySelectorAll('tbody tr')).map(
+                   tr => [getComputedStyle(tr).color,
+                          ...Array.from(tr.cells).map(td => td.innerText)]);
+                 const pareto = document.querySelector('.pareto-line');
+                 const tau = Array.from(document.querySelectorAll('table.headline tr')).map(
+                   tr => Array.from(tr.cells).map(td => td.innerText));
+                 return {id: first.id, line: line.innerText, color: getComputedStyle(line).color,
+                         rows: rows, pareto: pareto.innerText, tau: tau};
+               })()"""
+        )
+    finally:
+        page.close()
+    # the first thing under the title: the failed training, in red words
+    assert seen["id"] == "policy-check"
+    assert seen["line"].startswith("FAILED: training: the DQN's AVs earn no more reward")
+    assert "d40_av50" in seen["line"] and seen["color"] == "rgb(214, 39, 40)"
+    rows = {r[1]: r for r in seen["rows"]}
+    color, _, verdict, dqn, keep, rnd, minus_keep, minus_random, *_ = rows["d40_av50"]
+    assert color == "rgb(214, 39, 40)" and verdict == "FAILED: no more AV reward than keep"
+    assert (dqn, keep, rnd, minus_keep, minus_random) == ("412", "422", "382", "-10", "30")
+    assert rows["d70_av50"][2] == "beats keep and random" and rows["d70_av50"][0] != color
+    # the Pareto verdict covers both scenarios: d70_av50 is not judged, so no τ is given
+    assert seen["pareto"].startswith("Pareto verdict over all 2 mixed-traffic scenarios")
+    assert "not established" in seen["pareto"]
+    assert "d70_av50: none of its 1 eval episodes reached equilibrium" in seen["pareto"]
+    both = next(r for r in seen["tau"] if r and r[0].startswith("smallest τ with both classes"))
+    assert both[1] == "— (not established)"
+
+
+def test_lambda_on_a_bound_is_flagged_beside_its_loss_curve(honest: Path) -> None:
+    import dataclasses
+
+    from queries.game.fit import fit_lambda
+    from queries.game.model import default_game
+    from viz.report import headline_html
+    from viz.report.context import Context
+    from viz.report.figures_game import lambda_loss
+    from viz.report.headline import WARN_STYLE
+
+    game = default_game()
+    r1, r2 = (a.ravel() for a in np.meshgrid(np.arange(1.0, 41.0), np.arange(1.0, 41.0)))
+    at_one = game.solve(r1, r2, 1.0)
+    fit = fit_lambda(game, r1, r2, at_one.u_hv_mps + 0.5, at_one.u_av_mps)  # λ* = 1 by design
+    with connect(honest) as con:
+        ctx = Context(con, "hand")
+        ctx.benchmark = dataclasses.replace(ctx.benchmark, fit=fit)  # the cached benchmark
+        _, page = headline_html(ctx)
+        figure = lambda_loss(ctx)
+    flag = (
+        f"<p class='lambda-flag' style='{WARN_STYLE}'>λ* = {fit.lam:.4f} on the bound λ = 1 of "
+        "[0, 1]: the fit did not find an interior minimum."
+    )
+    assert flag in page and "loss curve L(λ) [(m/s)^2]" in page
+    spec = figure.chart.to_dict()
+    assert "on the bound λ = 1 of [0, 1]" in spec["title"]["text"]
+    assert figure.caption.startswith(f"λ* = {fit.lam:.4f} on the bound λ = 1 of [0, 1]")
+    assert "L(λ) [(m/s)^2]" in figure.caption
+    assert spec["layer"][0]["encoding"]["y"]["title"] == "loss L(λ) [(m/s)^2]"

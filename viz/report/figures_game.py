@@ -464,14 +464,16 @@ def lambda_loss(ctx: Context) -> Figure | Missing:
     )
     flag = ""
     if flags["note"]:
-        where = f"λ* = {fmt(fit.lam, 4)} on the bound λ = {fmt(flags['bound'])} of [0, 1]"
-        flag = (where if flags["on_bound"] else f"λ* = {fmt(fit.lam, 4)}") + f": {flags['note']}"
+        where = f"λ* = {fit.lam:.4f}" + (
+            f" on the bound λ = {fmt(flags['bound'])} of [0, 1]" if flags["on_bound"] else ""
+        )
+        flag = f"{where}: {flags['note']}"
     title = alt.TitleParams(flag or " ", color=WARN_COLOR, fontSize=13, anchor="start")
     chart = alt.layer(line, marks).properties(width=520, height=280, title=title)
     return Figure(
         "lambda",
         "Optimal surplus split factor",
-        (f"{flag.upper()[:1]}{flag[1:]}. " if flag else "")
+        (f"{flag}. " if flag else "")
         + f"The loss L(λ) [{LOSS_UNIT}] between the DRL class speeds and the game model's over "
         f"λ ∈ [0, 1], on {fit.pairs} density pairs of the eval cells ({b.window} window), "
         "L(λ) = Σ over pairs of [Σ_i w_i·|ū_i − û_i(λ)|]², speeds in m/s: λ* = "

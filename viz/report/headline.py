@@ -165,9 +165,9 @@ def lambda_flag_html(h: dict[str, Any]) -> str:
         )
     if not (lam.get("on_bound") or lam.get("flat")):
         return ""
-    where = f"on the bound λ = {fmt(lam.get('bound'))} of [0, 1]" if lam.get("on_bound") else ""
+    where = f" on the bound λ = {fmt(lam.get('bound'))} of [0, 1]" if lam.get("on_bound") else ""
     return (
-        f"<p class='lambda-flag' style='{WARN_STYLE}'>λ* = {fmt(lam['lam'], 4)} "
+        f"<p class='lambda-flag' style='{WARN_STYLE}'>λ* = {lam['lam']:.4f}"
         f"{_esc(where)}: {_esc(lam['note'])}. See the loss curve L(λ) "
         f"[{_esc(lam['loss_unit'])}] in <a href='#fig-lambda'>“Optimal surplus split "
         "factor”</a>.</p>"
@@ -208,7 +208,9 @@ def _figure_rows(h: dict[str, Any]) -> list[tuple[str, str, str]]:
                 pct(paper_tau.get(key)),
             )
         )
-    lam_text = fmt(lam.get("lam"), 4) + (f" ({lam['note']})" if lam.get("note") else "")
+    lam_text = (f"{lam['lam']:.4f}" if lam else "—") + (
+        f" ({lam['note']})" if lam.get("note") else ""
+    )
     rows += [
         ("surplus split λ* (HVs' share of the surplus) [fraction]", lam_text,
          fmt(paper.get("lambda"), 4)),
