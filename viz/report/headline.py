@@ -59,7 +59,18 @@ def _scenario_policy_words(p: dict[str, Any]) -> str:
         if p.get("dqn_beats_random") is False:
             short.append("random")
         return "FAILED: no more AV reward than " + " or ".join(short or ["a comparator"])
-    return POLICY_WORDS.get(status, str(status))
+    if status in POLICY_WORDS:
+        return POLICY_WORDS[status]
+    # a headline without per-scenario statuses: its verdicts as they are
+    keep, rnd = fmt(p.get("dqn_beats_keep")), fmt(p.get("dqn_beats_random"))
+    return f"beats keep: {keep}; beats random: {rnd}"
+
+
+def _diff(values: dict[str, Any], comparator: str) -> str:
+    """DQN − comparator, mean AV reward per episode, ± the standard error of the per-seed
+    paired differences where the relation gives one."""
+    se = values.get(f"{comparator}_diff_se")
+    return fmt(values.get(f"{comparator}_diff"), 3) + (f" ± {fmt(se, 2)}" if se else "")
 
 
 def policy_html(h: dict[str, Any]) -> str:
@@ -82,8 +93,8 @@ def policy_html(h: dict[str, Any]) -> str:
                     fmt(v.get("av_reward_eval"), 4),
                     fmt(v.get("av_reward_keep"), 4),
                     fmt(v.get("av_reward_random"), 4),
-                    fmt(v.get("keep_diff"), 3),
-                    fmt(v.get("random_diff"), 3),
+                    _diff(v, "keep"),
+                    _diff(v, "random"),
                     " / ".join(
                         fmt(v.get(f"av_speed_{k}_mps"), 3)
                         for k in ("eval", "keep", "random", "baseline")
@@ -100,8 +111,8 @@ def policy_html(h: dict[str, Any]) -> str:
             "AV reward, DQN",
             "AV reward, keep",
             "AV reward, random",
-            "DQN − keep",
-            "DQN − random",
+            "DQN − keep (± s.e.)",
+            "DQN − random (± s.e.)",
             "AV speed DQN / keep / random / no control [m/s]",
             "episodes DQN / keep / random",
         ],
