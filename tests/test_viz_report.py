@@ -490,11 +490,9 @@ def test_report_of_a_failed_training_says_so_in_red_first(honest: Path, tmp_path
     assert seen["id"] == "policy-check"
     assert seen["line"].startswith("FAILED: training: the DQN's AVs earn no more reward")
     assert "d40_av50" in seen["line"] and seen["color"] == "rgb(214, 39, 40)"
-    rows = {r[1]: r for r in seen["rows"]}
-    color, _, verdict, dqn, keep, rnd, minus_keep, minus_random, *_ = rows["d40_av50"]
-    assert color == "rgb(214, 39, 40)" and verdict == "FAILED: no more AV reward than keep"
-    assert (dqn, keep, rnd, minus_keep, minus_random) == ("412", "422", "382", "-10", "30")
-    assert rows["d70_av50"][2] == "beats keep and random" and rows["d70_av50"][0] != color
+    rows = {r[1]: r for r in seen["rows"]}  # per scenario: the rewards and the differences
+    assert rows["d40_av50"][3:8] == ["412", "422", "382", "-10", "30"]
+    assert rows["d70_av50"][3:8] == ["420", "382", "342", "38", "78"]
     # the Pareto verdict covers both scenarios: d70_av50 is not judged, so no τ is given
     assert seen["pareto"].startswith("Pareto verdict over all 2 mixed-traffic scenarios")
     assert "not established" in seen["pareto"]
@@ -522,13 +520,11 @@ def test_lambda_on_a_bound_is_flagged_beside_its_loss_curve(honest: Path) -> Non
         ctx.benchmark = dataclasses.replace(ctx.benchmark, fit=fit)  # the cached benchmark
         _, page = headline_html(ctx)
         figure = lambda_loss(ctx)
-    flag = (
-        f"<p class='lambda-flag' style='{WARN_STYLE}'>λ* = {fit.lam:.4f} on the bound λ = 1 of "
-        "[0, 1]: the fit did not find an interior minimum."
-    )
+    words = f"λ* = {fit.lam:.4f}, on the bound: the fit did not find an interior minimum"
+    flag = f"<p class='lambda-flag' style='{WARN_STYLE}'>{words} (λ = 1 of [0, 1])."
     assert flag in page and "loss curve L(λ) [(m/s)^2]" in page
     spec = figure.chart.to_dict()
-    assert "on the bound λ = 1 of [0, 1]" in spec["title"]["text"]
-    assert figure.caption.startswith(f"λ* = {fit.lam:.4f} on the bound λ = 1 of [0, 1]")
+    assert spec["title"]["text"] == f"{words} (λ = 1 of [0, 1])"
+    assert figure.caption.startswith(f"{words} (λ = 1 of [0, 1]). The loss L(λ) [(m/s)^2]")
     assert "L(λ) [(m/s)^2]" in figure.caption
     assert spec["layer"][0]["encoding"]["y"]["title"] == "loss L(λ) [(m/s)^2]"

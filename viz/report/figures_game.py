@@ -464,10 +464,8 @@ def lambda_loss(ctx: Context) -> Figure | Missing:
     )
     flag = ""
     if flags["note"]:
-        where = f"λ* = {fit.lam:.4f}" + (
-            f" on the bound λ = {fmt(flags['bound'])} of [0, 1]" if flags["on_bound"] else ""
-        )
-        flag = f"{where}: {flags['note']}"
+        where = f" (λ = {fmt(flags['bound'])} of [0, 1])" if flags["on_bound"] else ""
+        flag = f"λ* = {fit.lam:.4f}, {flags['note']}{where}"
     title = alt.TitleParams(flag or " ", color=WARN_COLOR, fontSize=13, anchor="start")
     chart = alt.layer(line, marks).properties(width=520, height=280, title=title)
     return Figure(

@@ -176,10 +176,10 @@ def lambda_flag_html(h: dict[str, Any]) -> str:
         )
     if not (lam.get("on_bound") or lam.get("flat")):
         return ""
-    where = f" on the bound λ = {fmt(lam.get('bound'))} of [0, 1]" if lam.get("on_bound") else ""
+    where = f" (λ = {fmt(lam.get('bound'))} of [0, 1])" if lam.get("on_bound") else ""
     return (
-        f"<p class='lambda-flag' style='{WARN_STYLE}'>λ* = {lam['lam']:.4f}"
-        f"{_esc(where)}: {_esc(lam['note'])}. See the loss curve L(λ) "
+        f"<p class='lambda-flag' style='{WARN_STYLE}'>λ* = {lam['lam']:.4f}, "
+        f"{_esc(lam['note'])}{_esc(where)}. See the loss curve L(λ) "
         f"[{_esc(lam['loss_unit'])}] in <a href='#fig-lambda'>“Optimal surplus split "
         "factor”</a>.</p>"
     )
