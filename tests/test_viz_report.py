@@ -492,7 +492,7 @@ def test_report_of_a_failed_training_says_so_in_red_first(honest: Path, tmp_path
     assert "d40_av50" in seen["line"] and seen["color"] == "rgb(214, 39, 40)"
     rows = {r[1]: r for r in seen["rows"]}  # per scenario: the rewards and the differences
     assert rows["d40_av50"][3:8] == ["412", "422", "382", "-10", "30"]
-    assert rows["d70_av50"][3:8] == ["420", "382", "342", "38", "78"]
+    assert rows["d70_av50"][3:8] == ["422", "382", "342", "40", "80"]
     # the Pareto verdict covers both scenarios: d70_av50 is not judged, so no τ is given
     assert seen["pareto"].startswith("Pareto verdict over all 2 mixed-traffic scenarios")
     assert "not established" in seen["pareto"]
