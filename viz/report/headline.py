@@ -84,6 +84,8 @@ def policy_html(h: dict[str, Any]) -> str:
     body = []
     for p in policy["scenarios"]:
         v = p.get("values") or {}
+        if not any(v.get(f"n_{k}") for k in ("eval", "keep", "random")):
+            continue  # e.g. a single-class IDM ring: no policy ran there (the line names it)
         words = _scenario_policy_words(p)
         body.append(
             _row(

@@ -29,7 +29,8 @@ nav ol { columns: 2; font-size: 0.95rem; }
 .chart { margin: 0.5rem 0; }
 .policy-line, .pareto-line, .lambda-flag { font-size: 1.05rem; max-width: 75rem; }
 td.caveat { text-align: left; color: #b35900; font-style: italic; }
-table.headline td:nth-child(2) { max-width: 40rem; }
+table.headline td:nth-child(2) { max-width: 40rem; text-align: left; }
+table.policy td:nth-child(2) { text-align: left; }
 """
 
 LOADER = """
