@@ -201,8 +201,10 @@ def problems(events: list[dict]) -> tuple[list[str], list[str]]:
 @pytest.fixture(scope="module")
 def report(smoke_lake: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("report")
+    # the smoke episodes are too short to settle, so the game figures read every cell after
+    # loading (`--window loaded`); the smoke profile has no single-class rings (`idm_error`)
     result = run_cli("viz", "report", "--lake", str(smoke_lake), "--run", "smoke",
-                     "--out", str(out), "--png")  # fmt: skip
+                     "--out", str(out), "--png", "--window", "loaded")  # fmt: skip
     assert "figure(s) drawn" in result.stdout
     return out / "smoke"
 
@@ -227,7 +229,8 @@ def test_report_draws_every_figure_offline(report: Path, smoke_lake: Path, drawn
     with connect(smoke_lake) as con:
         phases = {p for (p,) in con.execute("select distinct phase from episodes").fetchall()}
     assert phases == {"train", "eval", "baseline", "keep", "random"}
-    assert keys == [key for key, *_ in FIGURES]  # a full lake draws every figure
+    # a full lake draws every figure but the IDM rings' error (the smoke run has no rings)
+    assert keys == [key for key, *_ in FIGURES if key != "idm_error"]
     assert sorted(drawn["status"]["drawn"]) == sorted(keys)
     assert drawn["selectors"] >= 2  # the scenario pickers and the phase buttons
     for key, tag, width, height, inked in drawn["charts"]:
@@ -376,6 +379,7 @@ def test_report_draws_single_class_rings_of_the_idm_run(smoke_lake: Path, tmp_pa
     out = tmp_path / "out"
     run_cli("viz", "report", "--lake", str(lake), "--run", "smoke", "--idm-run", "idm",
             "--out", str(out))  # fmt: skip
+    assert (out / "smoke" / "figures" / "idm_error.vl.json").exists()  # the error per ring
     spec = json.loads((out / "smoke" / "figures" / "idm.vl.json").read_text())
     sources = [row.get("source") for rows in spec["datasets"].values() for row in rows]
     with connect(lake) as con:
