@@ -144,7 +144,7 @@ def _summary_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
                 f"{_fmt(g['sim_binned'], 0)} / {_fmt(g['sim_raw'], 0)}",
                 _fmt(g["paper"], 0),
                 "veh/h/lane",
-                _agrees(None if g["sim_binned"] is None else g["sim_binned"] > 0),
+                _agrees(None if g["sim_binned"] is None else g["sim_binned"] >= g["paper"] / 2),
             )
         )
         rows.append(
@@ -214,8 +214,8 @@ def _summary_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
 AGREEMENT = (
     "agrees: the Pareto verdict and smallest τ when ringlake's τ is at most the paper's; λ* when "
     "within 0.1 of the paper's and not on a bound; an MAE when at most the paper's; a max-flow "
-    "gain when positive; the surplus slope when positive with p < 0.05; lane changes when the "
-    "difference goes the paper's way with p < 0.05"
+    "gain when at least half the paper's; the surplus slope when positive with p < 0.05; lane "
+    "changes when the difference goes the paper's way with p < 0.05"
 )
 
 
@@ -228,6 +228,8 @@ def _diff(values: dict[str, Any], name: str) -> str:
 
 
 def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
+    from queries.game.headline import POLICY_WORDS
+
     rows = [
         (
             "scenario",
@@ -248,11 +250,7 @@ def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
     for p in s["pareto"]["scenarios"]:
         sc = p["scenario"]
         c = policy.get(sc, {})
-        check = {
-            "failed": "FAILED",
-            "passed": "beats keep and random",
-            "same as keep": "same as keep (no lane change)",
-        }.get(c.get("status"), "not checked")
+        check = POLICY_WORDS[c.get("status", "not checked")].split(":")[0]
         values = c.get("values", {})
         lc = " / ".join(
             "-"

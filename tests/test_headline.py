@@ -148,7 +148,7 @@ def test_the_policy_check_is_passed_only_where_every_scenario_was_checked() -> N
     assert policy_verdict(None, [SETTLES])["status"] == "not checked"
 
 
-def test_a_dqn_that_never_changed_lane_is_neither_passed_nor_failed() -> None:
+def test_where_no_lane_change_was_possible_the_dqn_is_neither_passed_nor_failed() -> None:
     """Where no change was ever possible the DQN's episodes are keep's, hash for hash: equal
     rewards, which is not a failed training, nor a learned one."""
     rows = pl.DataFrame(
@@ -158,6 +158,7 @@ def test_a_dqn_that_never_changed_lane_is_neither_passed_nor_failed() -> None:
             "dqn_beats_keep": [True, False],
             "dqn_beats_random": [True, False],
             "same_as_keep": [False, True],
+            "random_same_as_keep": [False, True],
         }
     )
     v = policy_verdict(rows, [SETTLES, NEVER])
@@ -165,9 +166,15 @@ def test_a_dqn_that_never_changed_lane_is_neither_passed_nor_failed() -> None:
     assert [p["status"] for p in v["scenarios"]] == ["passed", "same as keep"]
     assert v["line"] == (
         f"the DQN's AVs earn more reward than under keep and under random in {SETTLES}; in "
-        f"{NEVER} the DQN's AVs never changed lane (its episodes are keep's, hash for hash): "
-        "nothing learned to judge there"
+        f"{NEVER} no lane change was possible (the DQN's and random's episodes are keep's, hash "
+        "for hash): nothing learned to judge there"
     )
+    # a DQN that never changes lane where random does: judged, and a tie with keep fails
+    kept = rows.with_columns(pl.Series("random_same_as_keep", [False, False]))
+    assert [p["status"] for p in policy_verdict(kept, [SETTLES, NEVER])["scenarios"]] == [
+        "passed",
+        "failed",
+    ]
     only_same = policy_verdict(rows.filter(pl.col("scenario") == NEVER), [NEVER])
     assert only_same["status"] == "not checked"
 

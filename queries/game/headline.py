@@ -49,6 +49,14 @@ from queries.relations import catalog_relations, fetch
 from queries.significance import lane_change_significance
 
 POLICY_RELATION = "policy_check"  # per run and scenario: mean AV reward per episode by policy
+# per-scenario words of `policy_verdict`'s status, for the summary and the report
+POLICY_WORDS = {
+    "failed": "FAILED",
+    "passed": "beats keep and random",
+    "same as keep": "no lane change possible: the DQN's and random's episodes are keep's, hash "
+    "for hash, so there is nothing learned to judge",
+    "not checked": "not checked: no keep/random episodes",
+}
 CONVERGENCE_RELATION = "convergence"  # per run and scenario: when the training curve flattened
 NOT_CHECKED = "not checked: no keep/random episodes"
 WINDOW_TEXT = {
@@ -303,7 +311,8 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
     when it does not in any scenario, "passed" only when every scenario was checked and none
     failed, else "not checked" (never an unmeasured success). A scenario whose eval episodes
     are keep's, hash for hash (`same_as_keep`: the DQN's AVs never changed lane), neither
-    passes nor fails: nothing was learned there to judge, and the line says so."""
+    passes nor fails when random's are keep's too (no lane change was ever possible): nothing
+    was learned there to judge, and the line says so."""
     per = []
     names = list(scenarios) + sorted(
         set(rows["scenario"].to_list() if rows is not None else []) - set(scenarios)
@@ -312,7 +321,8 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
         r = rows.filter(pl.col("scenario") == scenario) if rows is not None else None
         row = r.row(0, named=True) if r is not None and not r.is_empty() else {}
         beats_keep, beats_random = row.get("dqn_beats_keep"), row.get("dqn_beats_random")
-        same = bool(row.get("same_as_keep"))
+        # no lane change was possible: the DQN's and random's episodes are keep's
+        same = bool(row.get("same_as_keep")) and bool(row.get("random_same_as_keep"))
         if beats_keep is None:
             status = "not checked"
         elif same:
@@ -344,8 +354,8 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
         p["scenario"] for p in per if p["status"] == "failed" and p["dqn_beats_random"] is False
     ]
     same_note = (
-        f"; in {', '.join(same)} the DQN's AVs never changed lane (its episodes are keep's, "
-        "hash for hash): nothing learned to judge there"
+        f"; in {', '.join(same)} no lane change was possible (the DQN's and random's episodes "
+        "are keep's, hash for hash): nothing learned to judge there"
         if same
         else ""
     )

@@ -9,6 +9,7 @@ from __future__ import annotations
 import html
 from typing import Any
 
+from queries.game.headline import POLICY_WORDS
 from queries.units import MPS_PER_MPH
 from viz.report.context import Context
 from viz.report.style import WARN_COLOR, fmt, pct
@@ -17,14 +18,6 @@ from viz.sources import Missing
 FAILED_STYLE = "color: #d62728; font-weight: bold"  # a failed training, in red words
 WARN_STYLE = f"color: {WARN_COLOR}; font-weight: bold"  # a verdict not established, a λ on a bound
 
-# per-scenario words of `policy_verdict`'s status; the verdicts themselves are the headline's
-POLICY_WORDS = {
-    "failed": "FAILED",
-    "passed": "beats keep and random",
-    "same as keep": "identical to keep: the DQN's AVs never changed lane (its episodes are "
-    "keep's, hash for hash), so there is nothing learned to judge",
-    "not checked": "not checked: no keep/random episodes",
-}
 CAVEAT = "caveat"  # a row of `_figure_rows` that is a note across the table
 REWARD_IS = (
     "mean AV reward per episode: the DQN's reward (w_speed × speed [m/s] − w_lane_change per "

@@ -9,7 +9,8 @@
 -- the standard error of the mean of the per-seed paired differences, eval episode e against
 -- the comparator's episode e on the same seed); null where either phase is missing.
 -- `same_as_keep`: every eval episode has its keep twin's steps hash, so the DQN's AVs behaved
--- exactly as under keep (no lane change was ever possible, or the policy never took one).
+-- exactly as under keep; `random_same_as_keep` the same for random: no lane change was ever
+-- possible.
 create or replace macro policy_check(from_s := null) as table
 with per_episode as (
     -- from the per-step sums of `step_stats` at its defaults: its table holds every phase but
@@ -65,10 +66,15 @@ paired as (
 ),
 
 twins as (
+    -- whether each comparator's episodes are keep's, hash for hash (eval: the DQN never changed
+    -- lane; random too: no lane change was ever possible)
     select
         d.run,
         d.scenario,
-        bool_and(d.steps_sha256 = k.steps_sha256) as same_as_keep
+        bool_and(d.steps_sha256 = k.steps_sha256) filter (where d.phase = 'eval') as same_as_keep,
+        bool_and(d.steps_sha256 = k.steps_sha256) filter (
+            where d.phase = 'random'
+        ) as random_same_as_keep
     from episodes as d
     inner join episodes as k
         on
@@ -76,7 +82,7 @@ twins as (
             and d.scenario = k.scenario
             and d.episode = k.episode
             and k.phase = 'keep'
-    where d.phase = 'eval'
+    where d.phase in ('eval', 'random')
     group by d.run, d.scenario
 ),
 
@@ -112,7 +118,8 @@ final as (
         pr.diff_se as random_diff_se,
         w.av_reward_eval > w.av_reward_keep as dqn_beats_keep,
         w.av_reward_eval > w.av_reward_random as dqn_beats_random,
-        t.same_as_keep
+        t.same_as_keep,
+        t.random_same_as_keep
     from wide as w
     left join paired as pk
         on w.run = pk.run and w.scenario = pk.scenario and pk.comparator = 'keep'
