@@ -167,7 +167,9 @@ def test_two_actors_killed_and_resumed_give_the_uninterrupted_lake(
     while not _train_tokens(lake):
         assert time.time() < deadline and proc.poll() is None, "the run ended before the kill"
         time.sleep(0.05)
-    time.sleep(random.Random(20251215).uniform(0.0, 2.0))
+    # a little later, at a seeded moment: short, as on a free machine the whole smoke training
+    # takes about 2 s after its first commit
+    time.sleep(random.Random(20251215).uniform(0.0, 0.2))
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     cut = _train_tokens(lake)
