@@ -50,6 +50,8 @@ def build_states(
     out = np.zeros((m, cfg.state_size), dtype=np.float32)
     if m == 0:
         return out
+    if cfg.state_encoding == "lanes":
+        return _lane_slots(s, agents, cfg, lanes, ring_m, out)
     x, y, u = s.x_m, s.y_m, s.speed_mps
     lane = s.lane.astype(np.float64)
     d2 = np.square(x[agents, None] - x[None, :]) + np.square(y[agents, None] - y[None, :])
@@ -81,6 +83,57 @@ def build_states(
     feats[~present] = 0.0
     out[:, :OWN_FEATURES] = own
     out[:, OWN_FEATURES : OWN_FEATURES + k * NEIGHBOUR_FEATURES] = feats.reshape(m, -1)
+    return out
+
+
+def _lane_slots(
+    s: StepState, agents: np.ndarray, cfg: Dqn, lanes: int, ring_m: float, out: np.ndarray
+) -> np.ndarray:
+    """The "lanes" encoding: the same vehicles and features as "relative", in fixed slots. The
+    neighbours within the sensing circle fall into buckets by lane offset (-(lanes-1) ..
+    lanes-1) and side (ahead, behind); each bucket holds its `k` nearest along the ring, nearest
+    first, so the leader in the agent's own lane is always in the same slot."""
+    m, n = len(agents), len(s.cls)
+    offsets = 2 * lanes - 1
+    buckets = 2 * offsets
+    k = neighbour_slots(cfg.state_size) // buckets
+    x, y, u = s.x_m, s.y_m, s.speed_mps
+    lane = s.lane.astype(np.int64)
+    d2 = np.square(x[agents, None] - x[None, :]) + np.square(y[agents, None] - y[None, :])
+    ahead = (s.pos_m[None, :] - s.pos_m[agents, None] + ring_m / 2) % ring_m - ring_m / 2
+    offset = lane[None, :] - lane[agents, None]
+    bucket = (offset + lanes - 1) * 2 + (ahead < 0)
+    seen = d2 <= cfg.sensing_radius_m**2
+    seen[np.arange(m), agents] = False  # an agent is not its own neighbour
+    bucket = np.where(seen, bucket, buckets)  # unseen vehicles sort last, in no bucket
+    key = bucket * (2 * ring_m) + np.abs(ahead)
+    order = np.argsort(key, axis=1, kind="stable")
+    sorted_bucket = np.take_along_axis(bucket, order, axis=1)
+    counts = (sorted_bucket[:, :, None] == np.arange(buckets)).sum(axis=1)
+    starts = np.concatenate([np.zeros((m, 1), np.int64), np.cumsum(counts, axis=1)], axis=1)
+    rank = np.arange(n)[None, :] - np.take_along_axis(starts, sorted_bucket, axis=1)
+    keep = (sorted_bucket < buckets) & (rank < k)
+    rows, cols = np.nonzero(keep)
+    j = order[rows, cols]
+    slot = sorted_bucket[rows, cols] * k + rank[rows, cols]
+    top = max(lanes - 1, 1)
+    feats = np.stack(
+        [
+            ahead[rows, j] / cfg.sensing_radius_m,
+            offset[rows, j] / top,
+            u[j] / cfg.speed_scale_mps,
+            lane[j] / top,
+            np.where(s.cls[j] == AV, 1.0, -1.0),
+        ],
+        axis=1,
+    )
+    radius = ring_m / (2 * math.pi)
+    out[:, 0] = x[agents] / radius
+    out[:, 1] = y[agents] / radius
+    out[:, 2] = u[agents] / cfg.speed_scale_mps
+    out[:, 3] = lane[agents] / top
+    base = OWN_FEATURES + slot * NEIGHBOUR_FEATURES
+    out[rows[:, None], base[:, None] + np.arange(NEIGHBOUR_FEATURES)] = feats
     return out
 
 

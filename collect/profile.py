@@ -73,7 +73,9 @@ class Dqn:
 
     state_size: int = field(default=200, metadata=_range(9, 10_000))
     sensing_radius_m: float = field(default=100.0, metadata=_range(1.0, 10_000.0))
-    state_encoding: str = field(default="relative", metadata={"choices": ("relative", "absolute")})
+    state_encoding: str = field(
+        default="relative", metadata={"choices": ("relative", "absolute", "lanes")}
+    )
     speed_scale_mps: float = field(default=30.0, metadata=_range(0.0, 100.0, lo_open=True))
     hidden: tuple[int, ...] = field(default=(256, 128, 64), metadata=_range(1, 4096))
     w_speed: float = field(default=0.1, metadata=_range(0.0, 100.0))
