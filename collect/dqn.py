@@ -138,20 +138,37 @@ def _lane_slots(
 
 
 class QNetwork(nn.Module):
-    """Fully connected state_size - hidden... - 3, ReLU between layers."""
+    """Fully connected state_size - hidden... - 3, ReLU between layers. `dueling`: the last
+    hidden layer feeds a state value V and advantages A, Q = V + A - mean(A) (Wang et al. 2016),
+    which learns the small differences between actions apart from the large value of a state."""
 
-    def __init__(self, state_size: int, hidden: tuple[int, ...]) -> None:
+    def __init__(self, state_size: int, hidden: tuple[int, ...], dueling: bool = False) -> None:
         super().__init__()
         layers: list[nn.Module] = []
         width = state_size
         for h in hidden:
             layers += [nn.Linear(width, h), nn.ReLU()]
             width = h
-        layers.append(nn.Linear(width, N_ACTIONS))
-        self.net = nn.Sequential(*layers)
+        self.dueling = dueling
+        if dueling:
+            self.net = nn.Sequential(*layers)
+            self.value = nn.Linear(width, 1)
+            self.advantage = nn.Linear(width, N_ACTIONS)
+        else:
+            layers.append(nn.Linear(width, N_ACTIONS))
+            self.net = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
+        if not self.dueling:
+            return self.net(x)
+        h = self.net(x)
+        a = self.advantage(h)
+        return self.value(h) + a - a.mean(dim=1, keepdim=True)
+
+
+def q_network(cfg: Dqn) -> QNetwork:
+    """The profile's network, untrained."""
+    return QNetwork(cfg.state_size, cfg.hidden, cfg.dueling)
 
 
 def masked_argmax(q: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -241,14 +258,21 @@ def td_update(
     optimizer: torch.optim.Optimizer,
     batch: tuple[torch.Tensor, ...],
     gamma: float,
+    double: bool = False,
 ) -> float:
     """One gradient step on the Huber TD loss; returns the loss before the step.
 
     Episodes end by a time limit, not a terminal state, so every transition bootstraps.
+    `double`: the online network picks the next action and the target network values it
+    (van Hasselt et al. 2016), which removes the max's upward bias.
     """
     s, a, r, s2, mask2 = batch
     with torch.no_grad():
-        y = r + gamma * masked_max(target(s2), mask2)
+        if double:
+            best = masked_argmax(online(s2), mask2)
+            y = r + gamma * target(s2).gather(1, best[:, None]).squeeze(1)
+        else:
+            y = r + gamma * masked_max(target(s2), mask2)
     q = online(s).gather(1, a[:, None]).squeeze(1)
     loss = nn.functional.smooth_l1_loss(q, y)
     optimizer.zero_grad()
@@ -298,8 +322,7 @@ class Learner:
     def new(cls, cfg: Dqn, seed: int) -> Learner:
         """Fresh networks from `seed` (the target a copy of the online network), Adam."""
         torch.manual_seed(seed)
-        online = QNetwork(cfg.state_size, cfg.hidden)
-        target = QNetwork(cfg.state_size, cfg.hidden)
+        online, target = q_network(cfg), q_network(cfg)
         target.load_state_dict(online.state_dict())
         return cls(online, target, torch.optim.Adam(online.parameters(), lr=cfg.learning_rate))
 
@@ -330,7 +353,9 @@ def update(
     if buffer.size < cfg.batch_size:
         return None
     batch = buffer.sample(cfg.batch_size, rng)
-    loss = td_update(learner.online, learner.target, learner.optimizer, batch, cfg.gamma)
+    loss = td_update(
+        learner.online, learner.target, learner.optimizer, batch, cfg.gamma, cfg.double
+    )
     learner.updates += 1
     if learner.updates % cfg.target_sync_updates == 0:
         learner.target.load_state_dict(learner.online.state_dict())

@@ -80,6 +80,8 @@ class Dqn:
     hidden: tuple[int, ...] = field(default=(256, 128, 64), metadata=_range(1, 4096))
     w_speed: float = field(default=0.1, metadata=_range(0.0, 100.0))
     w_lane_change: float = field(default=1.0, metadata=_range(0.0, 1000.0))
+    dueling: bool = False
+    double: bool = False
     gamma: float = field(default=0.99, metadata=_range(0.0, 1.0, hi_open=True))
     batch_size: int = field(default=64, metadata=_range(1, 65_536))
     buffer_size: int = field(default=1_000_000, metadata=_range(1, 10_000_000))

@@ -54,12 +54,12 @@ from collect.checkpoint import (
 )
 from collect.dqn import (
     Learner,
-    QNetwork,
     ReplayBuffer,
     epsilon,
     epsilon_greedy,
     learning_rate,
     observe,
+    q_network,
     random_valid,
     update,
 )
@@ -276,7 +276,7 @@ def play_training_episode(act: Act, progress: Progress | None = None) -> Played:
     profile, e = act.profile, act.episode
     cfg, ring = profile.dqn, profile.ring
     torch.set_num_threads(cfg.torch_threads)
-    online = QNetwork(cfg.state_size, cfg.hidden)
+    online = q_network(cfg)
     online.load_state_dict({k: torch.tensor(v) for k, v in act.weights.items()})
     seed = train_seed(profile, e)
     rng = seed_episode(seed)

@@ -109,6 +109,79 @@ def test_a_full_neighbourhood_fills_exactly_the_slots() -> None:
     assert out[0, 199] == 0.0
 
 
+def test_lanes_encoding_puts_each_neighbour_in_its_lane_and_side_slot() -> None:
+    # agent 0 at 500 m in lane 1; 20 m ahead in lane 2 (AV), 10 m behind in lane 0 (HV), 60 and
+    # 30 m ahead in its own lane (HVs), 15 m behind in its own lane (AV), one 300 m away
+    s = ring_state(
+        [500.0, 520.0, 490.0, 560.0, 530.0, 485.0, 800.0],
+        [1, 2, 0, 1, 1, 1, 1],
+        [AV, AV, HV, HV, HV, AV, AV],
+        [20, 25, 15, 18, 17, 19, 30],
+    )
+    cfg = Dqn(state_encoding="lanes")
+    out = build_states(s, np.array([0]), cfg, 3, RING_M)
+    assert out[0, :4].tolist() == pytest.approx(
+        build_states(s, np.array([0]), Dqn(), 3, RING_M)[0, :4]
+    )
+    k = neighbour_slots(200) // 10  # lane offsets -2..2, ahead and behind: 10 buckets of 3
+    slots = out[0, 4 : 4 + 30 * 5].reshape(10, k, 5)
+
+    def bucket(offset: int, behind: bool) -> np.ndarray:
+        return slots[(offset + 2) * 2 + behind]
+
+    own_ahead = bucket(0, False)
+    assert own_ahead[0].tolist() == pytest.approx([0.3, 0.0, 17 / 30, 0.5, -1.0], abs=1e-4)
+    assert own_ahead[1].tolist() == pytest.approx([0.6, 0.0, 0.6, 0.5, -1.0], abs=1e-4)
+    assert not own_ahead[2].any()
+    assert bucket(0, True)[0].tolist() == pytest.approx([-0.15, 0.0, 19 / 30, 0.5, 1.0], abs=1e-4)
+    assert bucket(1, False)[0].tolist() == pytest.approx([0.2, 0.5, 25 / 30, 1.0, 1.0], abs=1e-4)
+    assert bucket(-1, True)[0].tolist() == pytest.approx([-0.1, -0.5, 0.5, 0.0, -1.0], abs=1e-4)
+    # five neighbours seen, nothing else written (the far vehicle, offsets +-2, the spare slots)
+    assert np.count_nonzero(slots[:, :, 4]) == 5 and not out[0, 4 + 30 * 5 :].any()
+
+
+def test_lanes_encoding_keeps_the_nearest_k_of_a_crowded_lane() -> None:
+    pos = [500.0] + [500.0 + 2.0 * (k + 1) for k in range(10)]
+    s = ring_state(pos, [0] * 11, [AV] * 11, [10.0] * 11)
+    out = build_states(s, np.array([0]), Dqn(state_encoding="lanes"), 3, RING_M)
+    slots = out[0, 4 : 4 + 30 * 5].reshape(10, 3, 5)
+    own_ahead = slots[(0 + 2) * 2, :, 0]
+    assert own_ahead.tolist() == pytest.approx([0.02, 0.04, 0.06], abs=1e-5)
+    assert np.count_nonzero(slots[:, :, 4]) == 3
+
+
+def test_dueling_network_centres_the_advantages() -> None:
+    torch.manual_seed(0)
+    net = QNetwork(200, (32, 16), dueling=True)
+    x = torch.randn(5, 200)
+    h = net.net(x)
+    a = net.advantage(h)
+    q = net(x)
+    assert torch.allclose(q.mean(dim=1, keepdim=True), net.value(h), atol=1e-5)
+    assert torch.allclose(
+        q - q.mean(dim=1, keepdim=True), a - a.mean(dim=1, keepdim=True), atol=1e-5
+    )
+
+
+def test_double_dqn_values_the_online_networks_choice_with_the_target() -> None:
+    torch.manual_seed(0)
+    online, target = QNetwork(4, (8,)), QNetwork(4, (8,))
+    s2 = torch.randn(16, 4)
+    mask2 = torch.ones(16, 3, dtype=torch.bool)
+    mask2[:, 1] = False  # left impossible: never chosen, never valued
+    with torch.no_grad():
+        best = online(s2).masked_fill(~mask2, -torch.inf).argmax(dim=1)
+        expected = 0.5 * target(s2).gather(1, best[:, None]).squeeze(1)
+    batch = (torch.zeros(16, 4), torch.zeros(16, dtype=torch.long), torch.zeros(16), s2, mask2)
+    opt = torch.optim.SGD(online.parameters(), lr=0.0)  # no step: the loss is the target's
+    with torch.no_grad():
+        q = online(batch[0]).gather(1, batch[1][:, None]).squeeze(1)
+    loss = td_update(online, target, opt, batch, 0.5, double=True)
+    assert loss == pytest.approx(torch.nn.functional.smooth_l1_loss(q, expected).item(), rel=1e-5)
+    plain = td_update(online, target, opt, batch, 0.5, double=False)
+    assert plain != pytest.approx(loss, rel=1e-6)  # the max over the target differs here
+
+
 def test_action_mask_at_the_edge_lanes() -> None:
     mask = action_mask(np.array([0, 1, 2], np.int8), 3)
     # columns: keep, left, right

@@ -63,7 +63,7 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
     """Rebuild every DQN decision's state of the episode `key` and run the checkpoint on it."""
     import torch
 
-    from collect.dqn import QNetwork, build_states
+    from collect.dqn import build_states, q_network
     from collect.profile import profile_from_dict
 
     path = Path(lake) / checkpoint
@@ -73,7 +73,7 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
     profile = profile_from_dict(json.loads(profile_json))
     cfg, lanes, ring_m = profile.dqn, profile.ring.lanes, profile.ring.length_m
     torch.set_num_threads(cfg.torch_threads)  # as collection ran: small batches, one thread
-    network = QNetwork(cfg.state_size, cfg.hidden)
+    network = q_network(cfg)
     network.load_state_dict(torch.load(path, weights_only=False)["online"])
     network.eval()
 
