@@ -227,6 +227,20 @@ def _diff(values: dict[str, Any], name: str) -> str:
     return f"{d:+,.0f}" + (f" ± {se:,.0f}" if se is not None else "")
 
 
+def _split(groups: dict[str, Any]) -> str:
+    """The gain on keep of the movers / the stayers: 'n; du; dr' each, '-' for an empty group."""
+
+    def one(g: dict[str, Any] | None) -> str:
+        if g is None:
+            return "-"
+        return (
+            f"{g['avs_per_episode']:.1f}; {g['speed_diff_mps']:+.2f}; "
+            f"{g['reward_diff_per_episode']:+,.0f}"
+        )
+
+    return "-" if not groups else f"{one(groups.get('movers'))} / {one(groups.get('stayers'))}"
+
+
 def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
     from queries.game.headline import POLICY_WORDS
 
@@ -239,6 +253,7 @@ def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
             "eval cells (lambda fit)",
             "policy check",
             "AV reward DQN - keep / DQN - random (± se)",
+            "DQN - keep: AVs that changed lane / the others (AVs; m/s; reward)",
             "LC per AV / HV, DRL (no control)",
             "training curve flat at the end (episode)",
         )
@@ -247,6 +262,7 @@ def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
     policy = {p["scenario"]: p for p in s["policy_check"]["scenarios"]}
     lane = {(r["scenario"], r["cls"]): r for r in s["lane_changes"]}
     flat = {c["scenario"]: c for c in s["convergence"]}
+    split = s.get("gain_split", {})
     for p in s["pareto"]["scenarios"]:
         sc = p["scenario"]
         c = policy.get(sc, {})
@@ -270,6 +286,7 @@ def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
                 _fmt(cells["eval"].get(sc, 0)),
                 check,
                 f"{_diff(values, 'keep')} / {_diff(values, 'random')}",
+                _split(split.get(sc, {})),
                 lc,
                 "-"
                 if conv is None
@@ -318,6 +335,12 @@ def _notes(s: dict[str, Any]) -> list[str]:
         "policy check: the mean AV reward per episode of the greedy DQN against keep and random "
         "on the same evaluation seeds; ± is the standard error of the per-seed paired "
         "differences; the check fails where the DQN earns no more than either"
+    )
+    out.append(
+        "DQN - keep split: each AV of an eval episode against the same vehicle in the keep twin "
+        "(same seed): the AVs the DQN made change lane at least once after loading, then the "
+        "others; AVs per episode; their mean speed difference [m/s]; their reward difference "
+        "per episode (the two add up to DQN - keep): `policy_gain_split()`"
     )
     if s["convergence"]:
         c = s["convergence"][0]

@@ -66,6 +66,7 @@ MANIFEST = (
     "equilibrium",
     "pareto",
     "policy_check",
+    "policy_gain_split",
     "convergence",
     # game: what the bargaining-game benchmark reads
     "benchmark_cells",

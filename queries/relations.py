@@ -20,6 +20,7 @@ RELATIONS = (
     "equilibrium",
     "pareto",
     "policy_check",
+    "policy_gain_split",
 )
 
 

@@ -655,6 +655,42 @@ def test_policy_check_compares_the_dqn_with_keep_and_random(hand: HandLake) -> N
     assert everything[0]["av_reward_eval"] == pytest.approx(1008.0, rel=TOL)
 
 
+def test_policy_gain_split_pairs_each_av_with_itself_under_keep(hand: HandLake) -> None:
+    # eval episode 0: AV 0 changes lane at t = 150 (and at t = 50, in the loading period, which
+    # does not count), 2 m/s faster at t = 150; episode 1: no AV changes lane. Else AV 0 at 10 m/s;
+    # AV 1: eval 8, keep 9. Rewards as in `_policy_episode`.
+    def episode(av0_mps: float, av1_mps: float, rewards: list[float], change: bool) -> dict:
+        steps = _policy_episode(rewards, 0.0, 8.0)
+        for t, states in steps.items():
+            states[0] |= {"speed_mps": av0_mps + (change and t == 150.0) * 2.0}
+            states[1] |= {"speed_mps": av1_mps}
+            if change and t in (50.0, 150.0):
+                states[0] |= {"lane_change": 1, "lane": 1}
+        return steps
+
+    hand.episode("eval", "s", 0, episode(10.0, 8.0, [4.0, 6.0], True), seed=1)
+    hand.episode("eval", "s", 1, episode(10.0, 8.0, [2.0, 4.0], False), seed=2)
+    hand.episode("keep", "s", 0, episode(10.0, 9.0, [4.0, 5.0], False), seed=1)
+    hand.episode("keep", "s", 1, episode(10.0, 9.0, [5.0, 4.0], False), seed=2)
+    with hand.connect() as con:
+        got = {
+            r["moved"]: r
+            for r in rows_of(con, "select * from policy_gain_split() where scenario = 's'")
+        }
+        check = rows_of(con, "select keep_diff from policy_check() where scenario = 's'")[0]
+    movers, stayers = got[True], got[False]
+    assert (movers["vehicle_episodes"], stayers["vehicle_episodes"]) == (1, 3)
+    assert movers["avs_per_episode"] == pytest.approx(0.5) and movers["comparator"] == "keep"
+    assert movers["lane_changes_per_av"] == pytest.approx(1.0)  # the loading one not counted
+    assert movers["speed_diff_mps"] == pytest.approx(1.0, rel=TOL)  # (0 + 2) / 2 steps
+    # stayers: AV 1 twice (-1 m/s each) and AV 0 in episode 1 (0 m/s)
+    assert stayers["speed_diff_mps"] == pytest.approx(-2.0 / 3.0, rel=TOL)
+    # rewards (1/4 to AV 0, 3/4 to AV 1): mover (4 + 6)/4 - (4 + 5)/4 = 0.25 over 2 episodes
+    assert movers["reward_diff_per_episode"] == pytest.approx(0.125, rel=TOL)
+    total = movers["reward_diff_per_episode"] + stayers["reward_diff_per_episode"]
+    assert total == pytest.approx(check["keep_diff"], rel=TOL)
+
+
 # ---------------------------------------------------------------------------------------------
 # spatial organisation and its gain
 

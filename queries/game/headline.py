@@ -49,6 +49,8 @@ from queries.relations import catalog_relations, fetch
 from queries.significance import lane_change_significance
 
 POLICY_RELATION = "policy_check"  # per run and scenario: mean AV reward per episode by policy
+# per run, scenario and group (AVs the DQN made change lane, the others): the DQN's gain on keep
+GAIN_SPLIT_RELATION = "policy_gain_split"
 # per-scenario words of `policy_verdict`'s status, for the summary and the report
 POLICY_WORDS = {
     "failed": "FAILED",
@@ -89,6 +91,7 @@ class Benchmark:
     scenarios: list[str]  # the run's mixed-traffic scenarios (0 < AV share < 100 %)
     episodes: pl.DataFrame  # per phase and scenario: committed episodes (`n`)
     policy: pl.DataFrame | None  # the run's `policy_check` rows; None: no such relation
+    gain_split: pl.DataFrame | None  # the run's `policy_gain_split` rows against keep
     lane_changes: list[dict[str, Any]]  # DRL vs no control per scenario and class (+ "ALL")
     convergence: pl.DataFrame | None  # the run's `convergence` rows; None: no such relation
     idm_points: pl.DataFrame
@@ -160,6 +163,7 @@ def benchmark(
         scenarios=_mixed_scenarios(con, run),
         episodes=_episode_counts(con, run),
         policy=_policy_rows(con, run),
+        gain_split=_relation_rows(con, GAIN_SPLIT_RELATION, run),
         lane_changes=[r for r in lane_change_significance(con) if r["run"] == run],
         convergence=_relation_rows(con, CONVERGENCE_RELATION, run),
         idm_points=idm_points(game, idm_cells),
@@ -303,6 +307,22 @@ def episode_regression(surplus: pl.DataFrame) -> Regression | None:
         return regress(per["gain"].to_numpy(), per["surplus_pct"].to_numpy())
     except ValueError:
         return None
+
+
+def gain_split(rows: pl.DataFrame | None) -> dict[str, dict[str, Any]]:
+    """Per scenario, the DQN's gain on keep split between the AVs it made change lane
+    ("movers") and the others ("stayers"): AVs per episode, mean speed difference against the
+    same vehicle under keep [m/s], reward difference per episode (the two add up to the policy
+    check's DQN - keep)."""
+    out: dict[str, dict[str, Any]] = {}
+    for r in [] if rows is None else rows.sort("scenario", "moved").to_dicts():
+        group = "movers" if r["moved"] else "stayers"
+        out.setdefault(r["scenario"], {})[group] = {
+            "avs_per_episode": r["avs_per_episode"],
+            "speed_diff_mps": r["speed_diff_mps"],
+            "reward_diff_per_episode": r["reward_diff_per_episode"],
+        }
+    return out
 
 
 def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[str, Any]:
@@ -465,6 +485,7 @@ def headline(b: Benchmark) -> dict[str, Any]:
                 else b.policy.filter(pl.col("scenario").is_in(b.scenarios)),
                 eval_scenarios or b.scenarios,
             ),
+            "gain_split": gain_split(b.gain_split),
             "lambda": lam,
             "max_flow_gain_vph_lane": gains,
             "pareto": pareto,

@@ -1,0 +1,79 @@
+-- policy_gain_split: per run and scenario, where the trained DQN's gain or loss against a
+-- comparator (`against`: 'keep' by default, or 'random') comes from. Each AV of an eval
+-- episode is paired with the same vehicle (same `veh`) in the comparator's episode on the same
+-- seed (same episode number; the seed draws the vehicles), and the AVs split by whether the
+-- DQN made them change lane at t >= from_s (default: the run's `sim.loading_s`, from `config`):
+-- `moved` true for those that changed lane at least once. Per group: `vehicle_episodes` (AV x
+-- episode pairs), `avs_per_episode`, `lane_changes_per_av` (under the DQN), `speed_diff_mps`
+-- (mean over the group's pairs of the vehicle's mean speed under the DQN minus under the
+-- comparator, m/s) and `reward_diff_per_episode` (the group's reward under the DQN minus under
+-- the comparator, summed over its AVs and averaged over the episodes; the two groups add up to
+-- `policy_check`'s `keep_diff` or `random_diff`). Movers that gain while the others lose more is
+-- a self-interested policy whose lane changes pay off for the AVs that make them and cost the
+-- other AVs more.
+create or replace macro policy_gain_split(against := 'keep', from_s := null) as table
+with per_vehicle as (
+    select
+        s.run,
+        s.phase,
+        s.scenario,
+        s.episode,
+        s.veh,
+        avg(s.speed_mps) as speed_mps,
+        sum(s.reward) as reward,
+        count(*) filter (where s.lane_change <> 0) as lane_changes
+    from steps as s
+    inner join config as c on s.run = c.run
+    where
+        s.phase in ('eval', against)
+        and s.cls = 'AV'
+        and s.t >= coalesce(from_s, c.loading_s)
+    group by s.run, s.phase, s.scenario, s.episode, s.veh
+),
+
+paired as (
+    select
+        d.run,
+        d.scenario,
+        d.episode,
+        d.lane_changes > 0 as moved,
+        d.lane_changes,
+        d.speed_mps - c.speed_mps as speed_diff_mps,
+        d.reward - c.reward as reward_diff
+    from per_vehicle as d
+    inner join per_vehicle as c
+        on
+            d.run = c.run
+            and d.scenario = c.scenario
+            and d.episode = c.episode
+            and d.veh = c.veh
+            and c.phase = against
+    where d.phase = 'eval'
+),
+
+episodes as (
+    select
+        run,
+        scenario,
+        count(distinct episode) as n_episodes
+    from paired
+    group by run, scenario
+),
+
+final as (
+    select
+        p.run,
+        p.scenario,
+        against as comparator,
+        p.moved,
+        count(*) as vehicle_episodes,
+        count(*) / any_value(e.n_episodes) as avs_per_episode,
+        avg(p.lane_changes) as lane_changes_per_av,
+        avg(p.speed_diff_mps) as speed_diff_mps,
+        sum(p.reward_diff) / any_value(e.n_episodes) as reward_diff_per_episode
+    from paired as p
+    inner join episodes as e on p.run = e.run and p.scenario = e.scenario
+    group by p.run, p.scenario, p.moved
+)
+
+select * from final
