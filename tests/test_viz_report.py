@@ -497,6 +497,8 @@ def test_report_of_a_failed_training_says_so_in_red_first(honest: Path, tmp_path
     rows = {r[1]: r for r in seen["rows"]}  # per scenario: the rewards and the differences
     assert rows["d40_av50"][3:8] == ["412", "422", "382", "-10", "30"]
     assert rows["d70_av50"][3:8] == ["422", "382", "342", "40", "80"]
+    # no AV changed lane: all of DQN - keep is the other AVs'
+    assert rows["d40_av50"][8] == "—" and rows["d40_av50"][9].endswith("; -10")
     # the Pareto verdict covers both scenarios: d70_av50 is not judged, so no τ is given
     assert seen["pareto"].startswith("Pareto verdict over all 2 mixed-traffic scenarios")
     assert "not established" in seen["pareto"]

@@ -66,6 +66,18 @@ def _diff(values: dict[str, Any], comparator: str) -> str:
     return fmt(values.get(f"{comparator}_diff"), 3) + (f" ± {fmt(se, 2)}" if se else "")
 
 
+def _split(groups: dict[str, Any], group: str) -> str:
+    """One group of `gain_split` (the AVs the DQN made change lane, or the others): AVs per
+    episode; speed difference against the same vehicles under keep [m/s]; reward difference."""
+    g = groups.get(group)
+    if g is None:
+        return "—"
+    return (
+        f"{fmt(g['avs_per_episode'], 3)}; {g['speed_diff_mps']:+.2f}; "
+        f"{g['reward_diff_per_episode']:+,.0f}"
+    )
+
+
 def policy_html(h: dict[str, Any]) -> str:
     """The policy check, first on the page: the trained DQN's AV reward against `keep` and
     `random` per scenario, in red words when the training failed."""
@@ -74,6 +86,7 @@ def policy_html(h: dict[str, Any]) -> str:
     failed = status == "failed"
     style = FAILED_STYLE if failed else WARN_STYLE if status == "not checked" else ""
     line = policy["line"] if failed else f"Policy check: {policy['line']}."
+    split = h.get("gain_split", {})
     body = []
     for p in policy["scenarios"]:
         v = p.get("values") or {}
@@ -90,6 +103,8 @@ def policy_html(h: dict[str, Any]) -> str:
                     fmt(v.get("av_reward_random"), 4),
                     _diff(v, "keep"),
                     _diff(v, "random"),
+                    _split(split.get(p["scenario"], {}), "movers"),
+                    _split(split.get(p["scenario"], {}), "stayers"),
                     " / ".join(
                         fmt(v.get(f"av_speed_{k}_mps"), 3)
                         for k in ("eval", "keep", "random", "baseline")
@@ -108,6 +123,8 @@ def policy_html(h: dict[str, Any]) -> str:
             "AV reward, random",
             "DQN − keep (± s.e.)",
             "DQN − random (± s.e.)",
+            "DQN − keep, AVs that changed lane: AVs; m/s; reward",
+            "DQN − keep, the other AVs: AVs; m/s; reward",
             "AV speed DQN / keep / random / no control [m/s]",
             "episodes DQN / keep / random",
         ],
@@ -119,7 +136,10 @@ def policy_html(h: dict[str, Any]) -> str:
         f"<p class='policy-line' style='{style}'>{_esc(line)}</p>"
         f"{table}<p class='note'>AV reward: {_esc(REWARD_IS)}; the DQN must earn more than "
         "both `keep` (its AVs never ask to change lane) and `random` (a uniformly random "
-        "possible action every step) on the same seeds.</p></section>"
+        "possible action every step) on the same seeds. The split pairs each AV with the same "
+        "vehicle in its keep twin: the AVs the DQN made change lane after loading, and the "
+        "others (AVs per episode; mean speed difference [m/s]; reward difference per episode; "
+        "the two add up to DQN − keep).</p></section>"
     )
 
 
