@@ -672,7 +672,9 @@ def test_policy_gain_split_pairs_each_av_with_itself_under_keep(hand: HandLake) 
     hand.episode("eval", "s", 1, episode(10.0, 8.0, [2.0, 4.0], False), seed=2)
     hand.episode("keep", "s", 0, episode(10.0, 9.0, [4.0, 5.0], False), seed=1)
     hand.episode("keep", "s", 1, episode(10.0, 9.0, [5.0, 4.0], False), seed=2)
+    hand.episode("eval", "alone", 0, episode(10.0, 8.0, [4.0, 6.0], True), seed=1)  # no keep
     with hand.connect() as con:
+        alone = rows_of(con, "select * from policy_gain_split() where scenario = 'alone'")
         got = {
             r["moved"]: r
             for r in rows_of(con, "select * from policy_gain_split() where scenario = 's'")
@@ -689,6 +691,9 @@ def test_policy_gain_split_pairs_each_av_with_itself_under_keep(hand: HandLake) 
     assert movers["reward_diff_per_episode"] == pytest.approx(0.125, rel=TOL)
     total = movers["reward_diff_per_episode"] + stayers["reward_diff_per_episode"]
     assert total == pytest.approx(check["keep_diff"], rel=TOL)
+    # without keep twins: the groups, with null differences
+    assert sorted((r["moved"], r["vehicle_episodes"]) for r in alone) == [(False, 1), (True, 1)]
+    assert all(r["speed_diff_mps"] is None and r["reward_diff_per_episode"] is None for r in alone)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -316,6 +316,8 @@ def gain_split(rows: pl.DataFrame | None) -> dict[str, dict[str, Any]]:
     check's DQN - keep)."""
     out: dict[str, dict[str, Any]] = {}
     for r in [] if rows is None else rows.sort("scenario", "moved").to_dicts():
+        if r["reward_diff_per_episode"] is None:
+            continue  # no keep twins to pair with
         group = "movers" if r["moved"] else "stayers"
         out.setdefault(r["scenario"], {})[group] = {
             "avs_per_episode": r["avs_per_episode"],

@@ -10,7 +10,8 @@
 -- the comparator, summed over its AVs and averaged over the episodes; the two groups add up to
 -- `policy_check`'s `keep_diff` or `random_diff`). Movers that gain while the others lose more is
 -- a self-interested policy whose lane changes pay off for the AVs that make them and cost the
--- other AVs more.
+-- other AVs more. Without the comparator's twin episodes the groups are still given, with null
+-- differences.
 create or replace macro policy_gain_split(against := 'keep', from_s := null) as table
 with per_vehicle as (
     select
@@ -41,7 +42,7 @@ paired as (
         d.speed_mps - c.speed_mps as speed_diff_mps,
         d.reward - c.reward as reward_diff
     from per_vehicle as d
-    inner join per_vehicle as c
+    left join per_vehicle as c
         on
             d.run = c.run
             and d.scenario = c.scenario
