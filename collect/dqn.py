@@ -50,6 +50,8 @@ def build_states(
     out = np.zeros((m, cfg.state_size), dtype=np.float32)
     if m == 0:
         return out
+    if cfg.state_encoding == "lanes":
+        return _lane_slots(s, agents, cfg, lanes, ring_m, out)
     x, y, u = s.x_m, s.y_m, s.speed_mps
     lane = s.lane.astype(np.float64)
     d2 = np.square(x[agents, None] - x[None, :]) + np.square(y[agents, None] - y[None, :])
@@ -84,21 +86,89 @@ def build_states(
     return out
 
 
-class QNetwork(nn.Module):
-    """Fully connected state_size - hidden... - 3, ReLU between layers."""
+def _lane_slots(
+    s: StepState, agents: np.ndarray, cfg: Dqn, lanes: int, ring_m: float, out: np.ndarray
+) -> np.ndarray:
+    """The "lanes" encoding: the same vehicles and features as "relative", in fixed slots. The
+    neighbours within the sensing circle fall into buckets by lane offset (-(lanes-1) ..
+    lanes-1) and side (ahead, behind); each bucket holds its `k` nearest along the ring, nearest
+    first, so the leader in the agent's own lane is always in the same slot."""
+    m, n = len(agents), len(s.cls)
+    offsets = 2 * lanes - 1
+    buckets = 2 * offsets
+    k = neighbour_slots(cfg.state_size) // buckets
+    x, y, u = s.x_m, s.y_m, s.speed_mps
+    lane = s.lane.astype(np.int64)
+    d2 = np.square(x[agents, None] - x[None, :]) + np.square(y[agents, None] - y[None, :])
+    ahead = (s.pos_m[None, :] - s.pos_m[agents, None] + ring_m / 2) % ring_m - ring_m / 2
+    offset = lane[None, :] - lane[agents, None]
+    bucket = (offset + lanes - 1) * 2 + (ahead < 0)
+    seen = d2 <= cfg.sensing_radius_m**2
+    seen[np.arange(m), agents] = False  # an agent is not its own neighbour
+    bucket = np.where(seen, bucket, buckets)  # unseen vehicles sort last, in no bucket
+    key = bucket * (2 * ring_m) + np.abs(ahead)
+    order = np.argsort(key, axis=1, kind="stable")
+    sorted_bucket = np.take_along_axis(bucket, order, axis=1)
+    counts = (sorted_bucket[:, :, None] == np.arange(buckets)).sum(axis=1)
+    starts = np.concatenate([np.zeros((m, 1), np.int64), np.cumsum(counts, axis=1)], axis=1)
+    rank = np.arange(n)[None, :] - np.take_along_axis(starts, sorted_bucket, axis=1)
+    keep = (sorted_bucket < buckets) & (rank < k)
+    rows, cols = np.nonzero(keep)
+    j = order[rows, cols]
+    slot = sorted_bucket[rows, cols] * k + rank[rows, cols]
+    top = max(lanes - 1, 1)
+    feats = np.stack(
+        [
+            ahead[rows, j] / cfg.sensing_radius_m,
+            offset[rows, j] / top,
+            u[j] / cfg.speed_scale_mps,
+            lane[j] / top,
+            np.where(s.cls[j] == AV, 1.0, -1.0),
+        ],
+        axis=1,
+    )
+    radius = ring_m / (2 * math.pi)
+    out[:, 0] = x[agents] / radius
+    out[:, 1] = y[agents] / radius
+    out[:, 2] = u[agents] / cfg.speed_scale_mps
+    out[:, 3] = lane[agents] / top
+    base = OWN_FEATURES + slot * NEIGHBOUR_FEATURES
+    out[rows[:, None], base[:, None] + np.arange(NEIGHBOUR_FEATURES)] = feats
+    return out
 
-    def __init__(self, state_size: int, hidden: tuple[int, ...]) -> None:
+
+class QNetwork(nn.Module):
+    """Fully connected state_size - hidden... - 3, ReLU between layers. `dueling`: the last
+    hidden layer feeds a state value V and advantages A, Q = V + A - mean(A) (Wang et al. 2016),
+    which learns the small differences between actions apart from the large value of a state."""
+
+    def __init__(self, state_size: int, hidden: tuple[int, ...], dueling: bool = False) -> None:
         super().__init__()
         layers: list[nn.Module] = []
         width = state_size
         for h in hidden:
             layers += [nn.Linear(width, h), nn.ReLU()]
             width = h
-        layers.append(nn.Linear(width, N_ACTIONS))
-        self.net = nn.Sequential(*layers)
+        self.dueling = dueling
+        if dueling:
+            self.net = nn.Sequential(*layers)
+            self.value = nn.Linear(width, 1)
+            self.advantage = nn.Linear(width, N_ACTIONS)
+        else:
+            layers.append(nn.Linear(width, N_ACTIONS))
+            self.net = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
+        if not self.dueling:
+            return self.net(x)
+        h = self.net(x)
+        a = self.advantage(h)
+        return self.value(h) + a - a.mean(dim=1, keepdim=True)
+
+
+def q_network(cfg: Dqn) -> QNetwork:
+    """The profile's network, untrained."""
+    return QNetwork(cfg.state_size, cfg.hidden, cfg.dueling)
 
 
 def masked_argmax(q: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -188,14 +258,21 @@ def td_update(
     optimizer: torch.optim.Optimizer,
     batch: tuple[torch.Tensor, ...],
     gamma: float,
+    double: bool = False,
 ) -> float:
     """One gradient step on the Huber TD loss; returns the loss before the step.
 
     Episodes end by a time limit, not a terminal state, so every transition bootstraps.
+    `double`: the online network picks the next action and the target network values it
+    (van Hasselt et al. 2016), which removes the max's upward bias.
     """
     s, a, r, s2, mask2 = batch
     with torch.no_grad():
-        y = r + gamma * masked_max(target(s2), mask2)
+        if double:
+            best = masked_argmax(online(s2), mask2)
+            y = r + gamma * target(s2).gather(1, best[:, None]).squeeze(1)
+        else:
+            y = r + gamma * masked_max(target(s2), mask2)
     q = online(s).gather(1, a[:, None]).squeeze(1)
     loss = nn.functional.smooth_l1_loss(q, y)
     optimizer.zero_grad()
@@ -245,8 +322,7 @@ class Learner:
     def new(cls, cfg: Dqn, seed: int) -> Learner:
         """Fresh networks from `seed` (the target a copy of the online network), Adam."""
         torch.manual_seed(seed)
-        online = QNetwork(cfg.state_size, cfg.hidden)
-        target = QNetwork(cfg.state_size, cfg.hidden)
+        online, target = q_network(cfg), q_network(cfg)
         target.load_state_dict(online.state_dict())
         return cls(online, target, torch.optim.Adam(online.parameters(), lr=cfg.learning_rate))
 
@@ -277,7 +353,9 @@ def update(
     if buffer.size < cfg.batch_size:
         return None
     batch = buffer.sample(cfg.batch_size, rng)
-    loss = td_update(learner.online, learner.target, learner.optimizer, batch, cfg.gamma)
+    loss = td_update(
+        learner.online, learner.target, learner.optimizer, batch, cfg.gamma, cfg.double
+    )
     learner.updates += 1
     if learner.updates % cfg.target_sync_updates == 0:
         learner.target.load_state_dict(learner.online.state_dict())
