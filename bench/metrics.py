@@ -13,14 +13,22 @@ is one scan of the same steps columns through the same `steps` view. Scan and su
 (`metrics_cpu_vs_scan`: user + system time of the process, all of DuckDB's threads) is the
 steadier measure on a machine that other jobs share: wall time there measures the load as much as
 the queries.
+
+Two breakdowns follow, measured once after the repeats on the last catalog: each default table
+materialised again on its own (`metrics_materialise_<name>_cpu_vs_scan`, the same statement as
+`install`'s), and `metrics_steps_reads`: the rows every scan of the suite reads (the default
+tables' builds and every relation's query, counted by DuckDB's profiler: steps, vehicles,
+episodes and the tables) per steps row, i.e. how many times the suite reads steps.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +37,7 @@ import duckdb
 from bench.record import figure, print_figures, record_figures
 from lake.catalog import view_sql
 from lake.schema import lake_root
-from queries.install import install
+from queries.install import DEFAULTS, install, materialise
 from queries.relations import RELATIONS
 
 # the paper's measurements; the building blocks they read (platoon links, dispersion) are paid
@@ -71,6 +79,37 @@ def _build(lake: Path, path: Path) -> tuple[duckdb.DuckDBPyConnection, tuple[flo
     return con, (time.perf_counter() - t0, time.process_time() - c0)
 
 
+def _rows_read(con: duckdb.DuckDBPyConnection, run: Callable[[], None], profile: Path) -> int:
+    """The rows the scans of `run` (one statement) read, from DuckDB's profile of it."""
+    con.execute("pragma enable_profiling = 'json'")
+    con.execute(f"pragma profiling_output = '{profile}'")
+    try:
+        run()
+    finally:
+        con.execute("pragma disable_profiling")
+    return int(json.loads(profile.read_text())["query"]["total_rows_scanned"])
+
+
+def _breakdown(
+    con: duckdb.DuckDBPyConnection, tmp: Path, scan_cpu_s: float, rows: int
+) -> list[dict[str, Any]]:
+    """Each default table's build in CPU time against the scan's, and the suite's reads of steps."""
+    figures, read = [], 0
+    for name in DEFAULTS:
+        c0 = time.process_time()
+        materialise(con, f"{name}_defaults")
+        cpu_s = time.process_time() - c0
+        figures.append(
+            figure(f"metrics_materialise_{name}_cpu_vs_scan", cpu_s, "s", scan_cpu_s, "-")
+        )
+        read += _rows_read(con, lambda n=name: materialise(con, f"{n}_defaults"), tmp / "p.json")
+    for name in SUITE:
+        sql = f"select * from {name}()"
+        read += _rows_read(con, lambda q=sql: con.sql(q).to_arrow_table(), tmp / "p.json")
+    figures.append(figure("metrics_steps_reads", read, "rows", rows, "<= 3"))
+    return figures
+
+
 def bench_metrics(lake: Path, repeats: int = 3) -> list[dict[str, Any]]:
     """Figures: `metrics_vs_scan` (suite time against scan time), its parts, the same in CPU
     time, lake size."""
@@ -86,6 +125,9 @@ def bench_metrics(lake: Path, repeats: int = 3) -> list[dict[str, Any]]:
                 scans.append(_timed(con, SCAN_SQL))
                 for name in SUITE:
                     per_relation[name].append(_timed(con, f"select * from {name}()"))
+                if repeat == repeats - 1:
+                    scan_cpu_s = statistics.median(s[1] for s in scans)
+                    breakdown = _breakdown(con, Path(tmp), scan_cpu_s, rows)
             builds.append(build_s)
             build_wall_s, build_cpu_s = build_s
             suites.append(
@@ -109,6 +151,7 @@ def bench_metrics(lake: Path, repeats: int = 3) -> list[dict[str, Any]]:
         figure(f"metrics_{name}_vs_scan", median(times), "s", scan_s, "-")
         for name, times in per_relation.items()
     ]
+    figures += breakdown
     figures.append(figure("metrics_lake_rows", rows, "rows", MIN_ROWS, ">= 1"))
     return figures
 

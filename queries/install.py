@@ -42,6 +42,7 @@ MANIFEST = (
     "unit_factors",
     "units",
     "config",
+    "episode_records",
     "step_features",
     "step_stats_from_steps",
     "step_stats_defaults",
@@ -92,7 +93,7 @@ def sql_files() -> dict[str, Path]:
     return files
 
 
-def _materialise(con: duckdb.DuckDBPyConnection, name: str) -> None:
+def materialise(con: duckdb.DuckDBPyConnection, name: str) -> None:
     """Create the table `name`: `units`, or one of the `<relation>_defaults` of `DEFAULTS`."""
     if name == "units":
         args = ", ".join(f"{p} := ${p}" for p in SQL_FACTORS)
@@ -115,6 +116,6 @@ def install(con: duckdb.DuckDBPyConnection) -> None:
     tables = {"units"} | {f"{name}_defaults" for name in DEFAULTS}
     for name in MANIFEST:
         if name in tables:
-            _materialise(con, name)
+            materialise(con, name)
         else:
             con.execute(files[name].read_text())

@@ -10,7 +10,7 @@ with gains as (
         floor((g.t - e.step_s / 2) / dt_s) * dt_s as t0_s,
         g.gain
     from spatial_org_gain() as g
-    inner join episodes as e using (run, phase, scenario, episode)
+    inner join episode_records as e using (run, phase, scenario, episode)
     inner join config as c using (run)
     where g.run = of_run and g.t >= coalesce(from_s, c.loading_s)
 ),

@@ -21,7 +21,7 @@ densities as (
         e.episode,
         (e.n_vehicles - e.n_av) / (c.lanes * c.ring_m) * u.metres_per_mile as rho_hv_vpm,
         e.n_av / (c.lanes * c.ring_m) * u.metres_per_mile as rho_av_vpm
-    from episodes as e
+    from episode_records as e
     inner join config as c using (run)
     cross join units as u
     where e.run = of_run and e.phase = 'eval'

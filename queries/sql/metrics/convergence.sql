@@ -14,7 +14,7 @@ with curve as (
         e.scenario,
         e.episode,
         e.total_reward
-    from episodes as e
+    from episode_records as e
     inner join config as c on e.run = c.run
     where e.phase = 'train' and e.episode >= c.warmup_episodes
 ),
@@ -94,4 +94,6 @@ final as (
     group by s.run, s.scenario, s.episodes, s.w
 )
 
+-- one row per run and scenario, in that order (the group by alone leaves the order to the plan)
 select * from final
+order by run, scenario

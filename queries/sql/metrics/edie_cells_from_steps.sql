@@ -159,7 +159,7 @@ grid_sections as (
         e.episode,
         e.sim_s,
         cast(unnest(range(cast(round(c.ring_m / dx_m) as bigint))) as integer) as section
-    from episodes as e
+    from episode_records as e
     inner join config as c using (run)
 ),
 

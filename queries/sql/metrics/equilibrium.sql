@@ -23,7 +23,7 @@ with met as (
         d.t,
         e.step_s
     from dispersion() as d
-    inner join episodes as e using (run, phase, scenario, episode)
+    inner join episode_records as e using (run, phase, scenario, episode)
     inner join config as c using (run)
     where
         d.t >= coalesce(from_s, c.loading_s)
@@ -77,7 +77,7 @@ final as (
         cast(f.eq_t_s as double) as window_start_s,
         cast(f.eq_t_s + window_s as double) as window_end_s,
         f.eq_t_s + window_s <= e.sim_s + e.step_s / 2 as window_complete
-    from episodes as e
+    from episode_records as e
     left join first_held as f using (run, phase, scenario, episode)
 )
 

@@ -47,8 +47,8 @@ twins as (
         ev.scenario,
         ev.episode,
         bl.episode as twin_episode
-    from episodes as ev
-    inner join episodes as bl
+    from episode_records as ev
+    inner join episode_records as bl
         on
             bl.run = ev.run
             and bl.scenario = ev.scenario

@@ -75,8 +75,8 @@ twins as (
         bool_and(d.steps_sha256 = k.steps_sha256) filter (
             where d.phase = 'random'
         ) as random_same_as_keep
-    from episodes as d
-    inner join episodes as k
+    from episode_records as d
+    inner join episode_records as k
         on
             d.run = k.run
             and d.scenario = k.scenario

@@ -17,7 +17,7 @@ with metric_eval as (
     from spatial_org(
         a1 := a1, a2 := a2, h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap, cells := cells
     ) as m
-    inner join episodes as e using (run, phase, scenario, episode)
+    inner join episode_records as e using (run, phase, scenario, episode)
     where m.phase = 'eval'
 ),
 
@@ -28,7 +28,7 @@ metric_baseline as (
     from spatial_org(
         a1 := a1, a2 := a2, h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap, cells := cells
     ) as m
-    inner join episodes as e using (run, phase, scenario, episode)
+    inner join episode_records as e using (run, phase, scenario, episode)
     where m.phase = 'baseline'
 ),
 

@@ -2,8 +2,9 @@
 -- (runs/run=<run>/run.json), so that no metric hard-codes the ring it measures or the loading
 -- period it leaves out (`sim.loading_s`: metrics whose `from_s` is null start there). (The
 -- step length is also on every episodes record; reading it here spares the per-row queries a
--- join on four keys.)
-create or replace view config as
+-- join on four keys.) A table, built when the catalog is: the runs view reads every run.json
+-- at each reference, and most relations reference config several times.
+create or replace table config as
 with profiles as (
     select
         run,
