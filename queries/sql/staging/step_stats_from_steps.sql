@@ -15,7 +15,8 @@
 --   in cell k adds 2^(bits k), an HV 2^(64 + bits k)): one plain sum for both classes, which a
 --   lane unpacks once. A count that would not fit (64 / cells bits: 63 vehicles of a class in one
 --   cell at the paper's 10 cells) stops the query with an error. More than 16 cells are counted
---   per cell from steps (`cell_counts`);
+--   per cell from the same rows (`cell_counts`, from `features`: binding step_features a second
+--   time cost every caller of step_stats() about 13 ms of planning);
 -- - `n_links`, `n_av_in_platoons`, `n_platoons`: the paper's platoons (`platoon_links`
 --   says what they are). Each lane's leader relation is one cycle, so the links form paths and at
 --   most one closed ring per lane, and each path has one head (a leader of a link, not linked
@@ -119,7 +120,7 @@ cell_counts as (
         t,
         count(*) filter (where cls = 'AV') as n_av,
         count(*) filter (where cls = 'HV') as n_hv
-    from step_features(cells := cells)
+    from features
     where cells > 16
     group by run, phase, scenario, episode, t, lane, cell
 ),
