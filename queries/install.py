@@ -43,6 +43,7 @@ MANIFEST = (
     "units",
     "config",
     "episode_records",
+    "vehicle_records",
     "step_features",
     "step_stats_from_steps",
     "step_stats_defaults",

@@ -35,7 +35,7 @@ final as (
         v.veh,
         v.cls,
         coalesce(c.lane_changes, 0) as lane_changes
-    from vehicles as v
+    from vehicle_records as v
     left join counted as c using (run, phase, scenario, episode, veh)
 )
 

@@ -37,7 +37,7 @@ with final as (
         ) as linked
     from steps as s
     inner join config as c using (run)
-    left join vehicles as l
+    left join vehicle_records as l
         on
             l.run = s.run
             and l.phase = s.phase
