@@ -11,9 +11,9 @@
 -- `policy_check`'s `keep_diff` or `random_diff`). Movers that gain while the others lose more is
 -- a self-interested policy whose lane changes pay off for the AVs that make them and cost the
 -- other AVs more. Without the comparator's twin episodes the groups are still given, with null
--- differences.
+-- differences. (`per_vehicle` is materialised: both sides of the pairing read it once.)
 create or replace macro policy_gain_split(against := 'keep', from_s := null) as table
-with per_vehicle as (
+with per_vehicle as materialized (
     select
         s.run,
         s.phase,
