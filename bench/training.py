@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+import collect.fleets
 import collect.train
 from bench.collector import sumo_run
 from bench.record import figure, print_figures, record_figures
@@ -42,7 +43,7 @@ SCENARIO = "d70_av75"
 PARTS = {  # share name: what is timed, as (object, attribute)
     "sumo": [(RingSim, "reset"), (RingSim, "step")],
     "states": [(collect.train, "observe")],
-    "network": [(collect.train, "epsilon_greedy"), (collect.train, "update")],
+    "network": [(collect.fleets, "epsilon_greedy"), (collect.train, "update")],
     "lake_write": [
         (StepRows, "append"),
         (StepRows, "take"),

@@ -1,4 +1,5 @@
-"""Training checkpoints under `<lake>/checkpoints/run=<run>/scenario=<scenario>/episode-NNNNN.pt`.
+"""Training checkpoints under `<lake>/checkpoints/run=<run>/scenario=<scenario>/episode-NNNNN.pt`,
+one folder deeper (`fleet=<fleet>/`) per network where the profile declares fleets.
 
 `episode-NNNNN.pt` is the learner after NNNNN training episodes: networks, optimiser, update
 count, and the number of transitions each of those episodes stored (what a resume needs to put
@@ -25,34 +26,44 @@ class CheckpointError(RuntimeError):
     """A checkpoint a training or evaluation needs is missing."""
 
 
-def checkpoints(lake: Path, run: str, scenario: str) -> list[tuple[int, Path]]:
-    """(episodes trained, path) of every checkpoint of a scenario, oldest first."""
-    folder = checkpoint_dir(lake, run, scenario)
+def checkpoints(
+    lake: Path, run: str, scenario: str, fleet: str | None = None
+) -> list[tuple[int, Path]]:
+    """(episodes trained, path) of every checkpoint of a scenario (of its fleet `fleet`'s
+    network), oldest first."""
+    folder = checkpoint_dir(lake, run, scenario, fleet)
     found = [(n, p) for p in folder.glob("*.pt") if (n := parse_checkpoint(p)) is not None]
     return sorted(found)
 
 
 def save_checkpoint(
-    lake: Path, run: str, scenario: str, trained: int, learner: Learner, stored: list[int]
+    lake: Path,
+    run: str,
+    scenario: str,
+    trained: int,
+    learner: Learner,
+    stored: list[int],
+    fleet: str | None = None,
 ) -> Path:
     """Write the checkpoint after `trained` episodes atomically; keep the latest two."""
-    path = checkpoint_path(lake, run, scenario, trained)
+    path = checkpoint_path(lake, run, scenario, trained, fleet)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = learner.state_dict() | {"trained": trained, "stored": list(stored)}
     publish(path, lambda temp: torch.save(state, temp))
-    for _, old in checkpoints(lake, run, scenario)[:-KEEP_CHECKPOINTS]:
+    for _, old in checkpoints(lake, run, scenario, fleet)[:-KEEP_CHECKPOINTS]:
         old.unlink()
     return path
 
 
 def load_checkpoint(
-    lake: Path, run: str, scenario: str, trained: int, learner: Learner
+    lake: Path, run: str, scenario: str, trained: int, learner: Learner, fleet: str | None = None
 ) -> list[int]:
     """Restore `learner` after `trained` episodes; the transitions each of them stored."""
-    path = checkpoint_path(lake, run, scenario, trained)
+    path = checkpoint_path(lake, run, scenario, trained, fleet)
     if not path.exists():
+        whose = scenario if fleet is None else f"{scenario} fleet {fleet}"
         raise CheckpointError(
-            f"{scenario}: {trained} training episodes are committed but their checkpoint "
+            f"{whose}: {trained} training episodes are committed but their checkpoint "
             f"{path.name} is missing; the training cannot resume"
         )
     state = torch.load(path, weights_only=False)
@@ -60,19 +71,23 @@ def load_checkpoint(
     return state["stored"]
 
 
-def remove_checkpoints_after(lake: Path, run: str, scenario: str, trained: int) -> None:
+def remove_checkpoints_after(
+    lake: Path, run: str, scenario: str, trained: int, fleet: str | None = None
+) -> None:
     """Remove checkpoints of episodes that were never committed, and unpublished temp files."""
-    for done, path in checkpoints(lake, run, scenario):
+    for done, path in checkpoints(lake, run, scenario, fleet):
         if done > trained:
             path.unlink()
-    folder = checkpoint_dir(lake, run, scenario)
+    folder = checkpoint_dir(lake, run, scenario, fleet)
     for temp in (p for p in folder.glob("*") if is_temp(p)) if folder.exists() else ():
         temp.unlink(missing_ok=True)
 
 
-def final_checkpoint(lake: Path, run: str, scenario: str, episodes: int, learner: Learner) -> str:
+def final_checkpoint(
+    lake: Path, run: str, scenario: str, episodes: int, learner: Learner, fleet: str | None = None
+) -> str:
     """Load the checkpoint after all `episodes` into `learner`; its path relative to the lake."""
-    saved = checkpoints(lake, run, scenario)
+    saved = checkpoints(lake, run, scenario, fleet)
     if (
         not saved
         or saved[-1][0] != episodes
@@ -83,5 +98,5 @@ def final_checkpoint(lake: Path, run: str, scenario: str, episodes: int, learner
             f"{scenario}: evaluation needs the trained policy ({done} of {episodes} training "
             "episodes done); run phase train first"
         )
-    load_checkpoint(lake, run, scenario, episodes, learner)
+    load_checkpoint(lake, run, scenario, episodes, learner, fleet)
     return saved[-1][1].relative_to(lake).as_posix()

@@ -119,6 +119,35 @@ class Lake:
     row_group_rows: int = field(default=65_536, metadata=_range(1_000, 10_000_000))
 
 
+FLEET_POLICIES = ("dqn", "keep", "random")
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """One fleet of a scenario's AVs (a `[[fleets]]` table): its share of the AVs and the policy
+    they drive by in `train` and `eval`; a `dqn` fleet learns its own network and replay buffer,
+    or those of the dqn fleet it names in `shares_network_with`. The comparator phases (`keep`,
+    `random`) drive every AV by the comparator, whatever its fleet."""
+
+    name: str
+    share: float = field(metadata=_range(0.0, 1.0, lo_open=True))
+    policy: str = field(default="dqn", metadata={"choices": FLEET_POLICIES})
+    shares_network_with: str = ""
+
+    @property
+    def network(self) -> str | None:
+        """The fleet whose network it drives and trains by (its own name if none is shared);
+        None where it drives without a network (`keep`, `random`)."""
+        if self.policy != "dqn":
+            return None
+        return self.shares_network_with or self.name
+
+
+# A profile without `[[fleets]]`: every AV in one dqn fleet, which is today's shared DQN (no draw
+# of fleets, so its lake is hash for hash the one before fleets existed).
+ONE_FLEET = Fleet(name="all", share=1.0)
+
+
 @dataclass(frozen=True)
 class Profile:
     name: str
@@ -134,6 +163,15 @@ class Profile:
     dqn: Dqn = Dqn()
     idm: Idm = Idm()
     lake: Lake = Lake()
+    fleets: tuple[Fleet, ...] = field(default=(), metadata={"may_be_empty": True})
+
+    def av_fleets(self) -> tuple[Fleet, ...]:
+        """The fleets the AVs are split into: the declared ones, or the one fleet of them all."""
+        return self.fleets or (ONE_FLEET,)
+
+    def networks(self) -> tuple[str, ...]:
+        """The fleets that own a network (dqn fleets sharing none), in declaration order."""
+        return tuple(f.name for f in self.av_fleets() if f.network == f.name)
 
     def n_steps(self, phase: str = "eval") -> int:
         """Steps of an episode of `phase` (training episodes may be shorter)."""
@@ -143,7 +181,10 @@ class Profile:
         return self.train.sim_s if phase == "train" else self.sim.sim_s
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        snapshot = dataclasses.asdict(self)
+        if not self.fleets:  # so that a profile without fleets keeps the snapshot it had before
+            del snapshot["fleets"]
+        return snapshot
 
     def with_overrides(self, **changes: Any) -> Profile:
         profile = dataclasses.replace(self, **changes)
@@ -198,6 +239,10 @@ def _convert(value: Any, f: dataclasses.Field, tp: Any, key: str) -> Any:
         if not isinstance(value, dict):
             raise ProfileError(f"[{key}]: must be a table")
         return _build(tp, value, key + ".")
+    if get_origin(tp) is tuple and dataclasses.is_dataclass(get_args(tp)[0]):  # [[tables]]
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            raise ProfileError(f"{key}: must be an array of tables ([[{key}]])")
+        return tuple(_build(get_args(tp)[0], v, f"{key}[{i}].") for i, v in enumerate(value))
     if get_origin(tp) is tuple:
         args = get_args(tp)
         if not isinstance(value, list):
@@ -265,6 +310,44 @@ def vehicle_counts(
     return n, math.floor(n * av_percent / 100 + 0.5)
 
 
+def fleet_counts(n_av: int, shares: tuple[float, ...]) -> tuple[int, ...]:
+    """AVs per fleet: n_av split by `shares` (summing to 1) with the largest remainders, a tie
+    to the fleet declared first, so that the counts add up to n_av (3 AVs at 0.5/0.5: 2, 1)."""
+    quotas = [round(n_av * s, 9) for s in shares]  # 9 places: 0.29 · 100 is 29, not 28.99...
+    counts = [math.floor(q) for q in quotas]
+    by_remainder = sorted(range(len(shares)), key=lambda k: (counts[k] - quotas[k], k))
+    for k in by_remainder[: n_av - sum(counts)]:
+        counts[k] += 1
+    return tuple(counts)
+
+
+def _check_fleets(fleets: tuple[Fleet, ...]) -> None:
+    names = [f.name for f in fleets]
+    for i, fleet in enumerate(fleets):
+        check_name(fleet.name, f"fleets[{i}].name")
+        if fleet.name in names[:i]:
+            raise ProfileError(f"fleets[{i}].name = {fleet.name!r}: must not repeat a fleet name")
+    total = sum(f.share for f in fleets)
+    if abs(total - 1.0) > 1e-9:
+        shares = " + ".join(f"{f.share:g}" for f in fleets)
+        raise ProfileError(f"fleets: shares {shares} = {total:g}: must add up to 1")
+    if not any(f.policy == "dqn" for f in fleets):
+        raise ProfileError('fleets: no fleet has policy = "dqn": at least one must')
+    owners = {f.name for f in fleets if f.policy == "dqn" and not f.shares_network_with}
+    for i, fleet in enumerate(fleets):
+        other = fleet.shares_network_with
+        if not other:
+            continue
+        key = f"fleets[{i}].shares_network_with = {other!r}"
+        if fleet.policy != "dqn":
+            raise ProfileError(f'{key}: only a fleet of policy = "dqn" has a network to share')
+        if other not in owners or other == fleet.name:
+            allowed = ", ".join(sorted(owners - {fleet.name})) or "none"
+            raise ProfileError(
+                f'{key}: must name another dqn fleet with a network of its own ({allowed}) or be ""'
+            )
+
+
 def _check_profile(p: Profile) -> None:
     check_name(p.name, "name")
     if not p.scenarios:
@@ -304,6 +387,8 @@ def _check_profile(p: Profile) -> None:
             raise ProfileError(f"idm.scenarios: {name!r} is already one of scenarios")
     if len(set(p.idm.scenarios)) != len(p.idm.scenarios):
         raise ProfileError(f"idm.scenarios = {list(p.idm.scenarios)}: must not repeat a scenario")
+    if p.fleets:
+        _check_fleets(p.fleets)
     slots = int(p.ring.length_m // p.sim.insertion_slot_m) * p.ring.lanes
     for name in (*p.scenarios, *p.idm.scenarios):
         density, share = parse_scenario(name)

@@ -3,7 +3,7 @@
 An episode's seed drives everything random in it: SUMO (`--seed`), the vehicle draws
 (`collect.scenario.draw_vehicles`) and, through `seed_episode`, Python's, numpy's and torch's
 generators (exploration and minibatches draw from the numpy generator it returns). The only
-other seed is the network initialisation of a scenario's training.
+other seed is the network initialisation of a scenario's training (one per network of its fleets).
 """
 
 from __future__ import annotations
@@ -29,9 +29,11 @@ def eval_seed(profile: Profile, episode: int) -> int:
     return profile.seed + EVAL_SEED_OFFSET + episode
 
 
-def network_seed(profile: Profile, scenario: str) -> int:
-    """The seed of a scenario's network initialisation (one network per scenario)."""
-    return (profile.seed + zlib.crc32(scenario.encode())) % 2**31
+def network_seed(profile: Profile, scenario: str, fleet: str | None = None) -> int:
+    """The seed of a scenario's network initialisation: of the fleet `fleet`'s network, or of
+    the one network of a profile without fleets (None)."""
+    name = scenario if fleet is None else f"{scenario}/fleet={fleet}"
+    return (profile.seed + zlib.crc32(name.encode())) % 2**31
 
 
 def learner_rng(seed: int) -> np.random.Generator:

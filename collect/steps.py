@@ -108,7 +108,7 @@ class StepRows:
 
 
 def vehicles_table(draws: Draws, ids: list[str], episode: int) -> pa.Table:
-    """The `vehicles` rows of an episode: one per vehicle, as drawn."""
+    """The `vehicles` rows of an episode: one per vehicle, as drawn (an HV's fleet is null)."""
     return pa.Table.from_arrays(
         [
             pa.array(np.full(draws.n, episode, np.int32)),
@@ -118,6 +118,9 @@ def vehicles_table(draws: Draws, ids: list[str], episode: int) -> pa.Table:
             pa.array(draws.max_speed_mps.astype(np.float32)),
             pa.array(draws.depart_lane),
             pa.array(draws.depart_pos_m.astype(np.float32)),
+            pa.DictionaryArray.from_arrays(
+                pa.array(draws.fleet, mask=draws.fleet < 0), pa.array(draws.fleet_names)
+            ),
         ],
         schema=VEHICLES,
     )

@@ -24,18 +24,25 @@ the round's weights and their seeds, so those of a round cut short that were com
 played again to the same hashes (checked) and not rewritten. Every other random draw comes from
 the episode's own seed, so nothing else needs saving.
 
+Fleets (`collect.fleets`): where the profile declares several, each network (a dqn fleet's own,
+or the one its fleets share) has its own learner, buffer and checkpoints, learns from its fleets'
+AVs only, and is updated at the same steps as the others, in declaration order, from the same
+generator; `keep` and `random` fleets act as the comparators of those names. A checkpoint is
+written per network before the commit, and a resume loads each and rebuilds each buffer.
+
 Baseline episodes run without control and evaluation episodes run the final checkpoint greedily,
 each with its evaluation seed (the same for every twin); an evaluation names its checkpoint in
-its episodes record. The comparators `keep` (action 0 every step) and `random` (a uniformly
-random possible action each step, drawn from the episode's seeded generator) run on the same
-seeds under the DQN's lane-change mode, with the DQN's reward recorded on their AV rows.
+its episodes record (each network's, comma-separated, where there are several). The comparators
+`keep` (action 0 every step) and `random` (a uniformly random possible action each step, drawn
+from the episode's seeded generator) drive every AV, on the same seeds under the DQN's
+lane-change mode, with the DQN's reward recorded on their AV rows.
 """
 
 from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,21 +59,21 @@ from collect.checkpoint import (
     remove_checkpoints_after,
     save_checkpoint,
 )
-from collect.dqn import (
-    Learner,
-    QNetwork,
-    ReplayBuffer,
-    epsilon,
-    epsilon_greedy,
-    learning_rate,
-    observe,
-    random_valid,
-    update,
+from collect.dqn import Learner, QNetwork, epsilon, learning_rate, observe, update
+from collect.fleets import (
+    SCRIPTED,
+    FleetLearner,
+    Policy,
+    act,
+    fleet_key,
+    fleet_policies,
+    greedy,
+    new_learners,
 )
 from collect.profile import Profile
 from collect.scenario import AV
 from collect.seeds import eval_seed, learner_rng, network_seed, seed_episode, train_seed
-from collect.sim import ACTION_KEEP, NO_ACTION, RingSim
+from collect.sim import NO_ACTION, RingSim
 from collect.steps import StepRows, vehicles_table
 from lake.writer import (
     AlreadyCommitted,
@@ -79,8 +86,6 @@ from lake.writer import (
 )
 
 Progress = Callable[[int, float | None], None]  # (episode, simulated time, None when done)
-# An AV policy: (states, possible actions, the episode's generator) -> one action per AV (int8).
-Policy = Callable[[np.ndarray, np.ndarray, np.random.Generator], np.ndarray]
 PROGRESS_EVERY_S = 50.0  # simulated seconds between progress reports
 
 
@@ -101,33 +106,29 @@ def train_scenario(
     round's episodes run in processes of this machine (`ProcessActors`)."""
     cfg, n, k = profile.dqn, profile.train.episodes, profile.train.actors
     torch.set_num_threads(cfg.torch_threads)
-    learner = Learner.new(cfg, network_seed(profile, scenario))
-    buffer = ReplayBuffer(cfg.buffer_size, cfg.state_size)
-    stored: list[int] = []  # transitions each training episode added to the buffer
+    nets = new_learners(profile, scenario)  # one per network of the fleets
     start = 0
     while start < n and is_committed(lake, run, "train", scenario, start):
         start += 1
     if start == n:
         return [None] * n
     start -= start % k  # a round is the unit of resume: one cut short is played again
-    if start > 0:  # resume: the learner as it was after `start` episodes, the buffer from the lake
-        stored = load_checkpoint(lake, run, scenario, start, learner)
-        refill_buffer(profile, lake, run, scenario, stored, buffer)
-    remove_checkpoints_after(lake, run, scenario, start)  # written, but not their round
+    if start > 0:  # resume: the learners as they were after `start` episodes, buffers from the lake
+        for net in nets:
+            net.stored = load_checkpoint(lake, run, scenario, start, net.learner, net.key)
+        refill_buffers(profile, lake, run, scenario, nets)
+    for net in nets:  # written, but not their round
+        remove_checkpoints_after(lake, run, scenario, start, net.key)
     results: list[dict[str, Any] | None] = [None] * start
 
-    if k == 1:  # the paper's serial protocol: the AVs act with the network as it learns
+    if k == 1:  # the paper's serial protocol: the AVs act with the networks as they learn
         for e in range(start, n):
-            results.append(
-                train_episode(profile, lake, run, scenario, e, learner, buffer, stored, progress)
-            )
+            results.append(train_episode(profile, lake, run, scenario, e, nets, progress))
         return results
     with contextlib.nullcontext(actors) if actors else ProcessActors(k) as actors:
         for first in range(start, n, k):  # a round: k episodes played at once, then learnt
             episodes = range(first, min(first + k, n))
-            results += train_round(
-                profile, lake, run, scenario, episodes, learner, buffer, stored, actors, progress
-            )
+            results += train_round(profile, lake, run, scenario, episodes, nets, actors, progress)
     return results
 
 
@@ -147,16 +148,17 @@ def train_episode(
     run: str,
     scenario: str,
     e: int,
-    learner: Learner,
-    buffer: ReplayBuffer,
-    stored: list[int],
+    nets: list[FleetLearner],
     progress: Progress | None,
 ) -> dict[str, Any] | None:
-    """One episode of the serial protocol (`train.actors` = 1): each step observes, stores,
-    acts and updates; then the checkpoint, then the commit. The result, None if committed."""
+    """One episode of the serial protocol (`train.actors` = 1): each step observes, stores
+    (each network its fleets' transitions), acts (each fleet by its policy) and updates (each
+    network); then the checkpoints, then the commit. The result, None if committed."""
     cfg, ring = profile.dqn, profile.ring
     warm, eps, lr = exploration(profile, e)
-    learner.set_learning_rate(lr)
+    for net in nets:
+        net.learner.set_learning_rate(lr)
+    policies = fleet_policies(profile, {n.network: greedy(n.learner.online, eps) for n in nets})
     # seeding: SUMO and the vehicle draws from the seed in reset, all else from rng
     seed = train_seed(profile, e)
     rng = seed_episode(seed)
@@ -166,25 +168,30 @@ def train_episode(
     with sim, writer:
         state = sim.reset(seed)
         agents, n_veh = sim.agents, sim.draws.n
+        av_fleet = sim.draws.fleet[agents]
+        mine = [net.rows(profile, av_fleet) for net in nets]  # each network's AV rows
         rows = StepRows(sim.draws.cls, e, profile.lake.row_group_rows)
         prev_obs = prev_action = None
         losses: list[float] = []
-        total_reward, decisions, stored_now = 0.0, 0, 0
+        total_reward, decisions = 0.0, 0
+        stored_now = [0] * len(nets)
         while True:
             action = rewards = None
             if state.t >= profile.sim.loading_s:  # the AVs decide from here on
                 obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
                 total_reward += float(r.sum())
                 if prev_obs is not None:  # store (s_{t-1}, a_{t-1}, r_t, s_t)
-                    buffer.add(prev_obs, prev_action, r, obs, mask)
-                    stored_now += len(agents)
-                chosen = epsilon_greedy(learner.online, obs, mask, eps, rng)  # act
+                    for j, (net, m) in enumerate(zip(nets, mine, strict=True)):
+                        net.buffer.add(prev_obs[m], prev_action[m], r[m], obs[m], mask[m])
+                        stored_now[j] += len(m)
+                chosen = act(policies, av_fleet, obs, mask, rng)  # act
                 prev_obs, prev_action = obs, chosen.astype(np.int64)
                 decisions += 1
                 if not warm and decisions % cfg.train_every_steps == 0:
-                    loss = update(learner, buffer, cfg, rng)  # update
-                    if loss is not None:
-                        losses.append(loss)
+                    for net in nets:
+                        loss = update(net.learner, net.buffer, cfg, rng)  # update
+                        if loss is not None:
+                            losses.append(loss)
                 action, rewards = per_vehicle(n_veh, agents, chosen, r)
             rows.append(state, action, rewards)
             if rows.full:
@@ -196,8 +203,9 @@ def train_episode(
             state = sim.step(action)
         if rows.used:
             writer.write_steps(rows.take())
-        stored.append(stored_now)
-        save_checkpoint(lake, run, scenario, e + 1, learner, stored)  # before the commit
+        for net, now in zip(nets, stored_now, strict=True):  # before the commit
+            net.stored.append(now)
+            save_checkpoint(lake, run, scenario, e + 1, net.learner, net.stored, net.key)
         record = _record(profile, "train", sim, seed, rows, wall0) | {
             "total_reward": total_reward,
             "mean_loss": float(np.mean(losses)) if losses else None,
@@ -222,7 +230,7 @@ class Act:
     profile: Profile
     scenario: str
     episode: int
-    weights: dict[str, np.ndarray]  # the online network's at the round's start
+    weights: dict[str, dict[str, np.ndarray]]  # each network's online weights at the round's start
     epsilon: float
 
 
@@ -239,6 +247,7 @@ class Played:
     mask: np.ndarray  # bool [decisions, AVs, 3]
     reward: np.ndarray  # float64 [decisions, AVs]
     action: np.ndarray  # int8 [decisions, AVs]
+    av_fleet: np.ndarray  # int8 [AVs], each AV's fleet code
 
 
 def train_round(
@@ -247,21 +256,20 @@ def train_round(
     run: str,
     scenario: str,
     episodes: range,
-    learner: Learner,
-    buffer: ReplayBuffer,
-    stored: list[int],
+    nets: list[FleetLearner],
     actors: Actors,
     progress: Progress | None,
 ) -> list[dict[str, Any] | None]:
     """One round of `train.actors` episodes: played at once by the actors with the round's
     weights, then the learner's updates for them in episode order, the checkpoint, and the
     commits (an episode committed before a kill is played again, checked, not rewritten)."""
-    weights = {k: v.detach().numpy().copy() for k, v in learner.online.state_dict().items()}
+    weights = {net.network: _weights(net.learner.online) for net in nets}
     acts = [Act(profile, scenario, e, weights, exploration(profile, e)[1]) for e in episodes]
     played = actors.play(acts)
     for episode in played:  # in episode order
-        stored.append(learn(profile, learner, buffer, episode))
-    save_checkpoint(lake, run, scenario, episodes.stop, learner, stored)  # before the commits
+        learn(profile, nets, episode)
+    for net in nets:  # before the commits
+        save_checkpoint(lake, run, scenario, episodes.stop, net.learner, net.stored, net.key)
     results = []
     for episode in played:
         results.append(commit_played(profile, lake, run, scenario, episode))
@@ -270,29 +278,38 @@ def train_round(
     return results
 
 
-def play_training_episode(act: Act, progress: Progress | None = None) -> Played:
+def _weights(online: QNetwork) -> dict[str, np.ndarray]:
+    return {k: v.detach().numpy().copy() for k, v in online.state_dict().items()}
+
+
+def play_training_episode(job: Act, progress: Progress | None = None) -> Played:
     """An actor's training episode: the AVs act epsilon-greedily with the round's weights (no
     update), from the episode's seed as in the serial protocol; nothing is written."""
-    profile, e = act.profile, act.episode
+    profile, e = job.profile, job.episode
     cfg, ring = profile.dqn, profile.ring
     torch.set_num_threads(cfg.torch_threads)
-    online = QNetwork(cfg.state_size, cfg.hidden)
-    online.load_state_dict({k: torch.tensor(v) for k, v in act.weights.items()})
+    networks = {}
+    for network, weights in job.weights.items():
+        online = QNetwork(cfg.state_size, cfg.hidden)
+        online.load_state_dict({k: torch.tensor(v) for k, v in weights.items()})
+        networks[network] = greedy(online, job.epsilon)
+    policies = fleet_policies(profile, networks)
     seed = train_seed(profile, e)
     rng = seed_episode(seed)
     wall0 = time.perf_counter()
-    sim = RingSim(profile, act.scenario, profile.train.sim_s, controlled=True)
+    sim = RingSim(profile, job.scenario, profile.train.sim_s, controlled=True)
     batches: list[pa.RecordBatch] = []
     seen: list[tuple[np.ndarray, ...]] = []  # (states, possible actions, rewards, actions)
     with sim:
         state = sim.reset(seed)
         agents, n_veh = sim.agents, sim.draws.n
+        av_fleet = sim.draws.fleet[agents]
         rows = StepRows(sim.draws.cls, e, profile.lake.row_group_rows)
         while True:
             action = rewards = None
             if state.t >= profile.sim.loading_s:
                 obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
-                chosen = epsilon_greedy(online, obs, mask, act.epsilon, rng)  # act
+                chosen = act(policies, av_fleet, obs, mask, rng)  # act
                 seen.append((obs, mask, r, chosen))
                 action, rewards = per_vehicle(n_veh, agents, chosen, r)
             rows.append(state, action, rewards)
@@ -308,37 +325,43 @@ def play_training_episode(act: Act, progress: Progress | None = None) -> Played:
     obs, mask, reward, action = (np.stack(part) for part in zip(*seen, strict=True))
     record = _record(profile, "train", sim, seed, rows, wall0) | {
         "total_reward": float(reward.sum()),
-        "epsilon": act.epsilon,
+        "epsilon": job.epsilon,
     }
     vehicles = vehicles_table(sim.draws, sim.ids, e)
-    return Played(e, batches, vehicles, record, obs, mask, reward, action)
+    return Played(e, batches, vehicles, record, obs, mask, reward, action, av_fleet)
 
 
-def learn(profile: Profile, learner: Learner, buffer: ReplayBuffer, played: Played) -> int:
-    """The learner's part of an actor's episode: its transitions into the buffer step by step,
-    an update every `train_every_steps` decisions as the serial loop makes them, minibatches
-    from the episode's learner generator (`learner_rng`). Sets the record's learning columns;
-    returns the transitions stored."""
+def learn(profile: Profile, nets: list[FleetLearner], played: Played) -> None:
+    """The learners' part of an actor's episode: each network's transitions (its fleets' AVs)
+    into its buffer step by step, an update of each every `train_every_steps` decisions as the
+    serial loop makes them, minibatches from the episode's learner generator (`learner_rng`).
+    Sets the record's learning columns and appends the transitions each network stored."""
     cfg, e = profile.dqn, played.episode
     warm, _, lr = exploration(profile, e)
-    learner.set_learning_rate(lr)
+    for net in nets:
+        net.learner.set_learning_rate(lr)
     rng = learner_rng(train_seed(profile, e))
     wall0 = time.perf_counter()
     obs, mask, reward, action = played.obs, played.mask, played.reward, played.action
+    mine = [net.rows(profile, played.av_fleet) for net in nets]
     losses: list[float] = []
     for d in range(len(obs)):
         if d > 0:  # store (s_{t-1}, a_{t-1}, r_t, s_t)
-            buffer.add(obs[d - 1], action[d - 1].astype(np.int64), reward[d], obs[d], mask[d])
+            for net, m in zip(nets, mine, strict=True):
+                a = action[d - 1][m].astype(np.int64)
+                net.buffer.add(obs[d - 1][m], a, reward[d][m], obs[d][m], mask[d][m])
         if not warm and (d + 1) % cfg.train_every_steps == 0:
-            loss = update(learner, buffer, cfg, rng)  # update
-            if loss is not None:
-                losses.append(loss)
+            for net in nets:
+                loss = update(net.learner, net.buffer, cfg, rng)  # update
+                if loss is not None:
+                    losses.append(loss)
     played.record |= {
         "mean_loss": float(np.mean(losses)) if losses else None,
         "learning_rate": None if warm else lr,
         "wall_s": played.record["wall_s"] + time.perf_counter() - wall0,
     }
-    return (len(obs) - 1) * obs.shape[1] if len(obs) else 0
+    for net, m in zip(nets, mine, strict=True):
+        net.stored.append((len(obs) - 1) * len(m) if len(obs) else 0)
 
 
 def commit_played(
@@ -375,27 +398,33 @@ def per_vehicle(
     return action, rewards
 
 
-def refill_buffer(
-    profile: Profile, lake: Path, run: str, scenario: str, stored: list[int], buffer: ReplayBuffer
+def refill_buffers(
+    profile: Profile, lake: Path, run: str, scenario: str, nets: list[FleetLearner]
 ) -> None:
-    """Put back into `buffer` the transitions it held after the committed training episodes,
-    each at its place in the ring, by re-simulating the newest episodes with their recorded
-    actions (their states are the live loop's, bit for bit; the steps hashes prove it)."""
-    capacity = buffer.capacity
-    first = len(stored)
-    while first > 0 and sum(stored[first:]) < capacity:
-        first -= 1  # the oldest episode with a transition still in the buffer
-    buffer._next = sum(stored[:first]) % capacity
-    for e in range(first, len(stored)):
-        resimulated, recorded = resimulate_training_episode(profile, lake, run, scenario, e, buffer)
+    """Put back into each network's buffer the transitions it held after the committed training
+    episodes, each at its place in the ring, by re-simulating the newest episodes with their
+    recorded actions (their states are the live loop's, bit for bit; the steps hashes prove it)."""
+    firsts = []  # per network, the oldest episode with a transition still in its buffer
+    for net in nets:
+        capacity, stored = net.buffer.capacity, net.stored
+        first = len(stored)
+        while first > 0 and sum(stored[first:]) < capacity:
+            first -= 1
+        net.buffer._next = sum(stored[:first]) % capacity
+        firsts.append(first)
+    for e in range(min(firsts), len(nets[0].stored)):
+        fill = [net for net, first in zip(nets, firsts, strict=True) if first <= e]
+        resimulated, recorded = resimulate_training_episode(profile, lake, run, scenario, e, fill)
         if resimulated != recorded:
             raise TrainingError(
                 f"train {scenario} episode {e}: re-simulated with its recorded actions, its steps "
                 "differ from the lake's; the replay buffer cannot be rebuilt"
             )
-    if buffer._next != sum(stored) % capacity:
-        raise TrainingError(f"train {scenario}: the rebuilt buffer does not end where it did")
-    buffer.size = min(sum(stored), capacity)
+    for net in nets:
+        capacity, total = net.buffer.capacity, sum(net.stored)
+        if net.buffer._next != total % capacity:
+            raise TrainingError(f"train {scenario}: the rebuilt buffer does not end where it did")
+        net.buffer.size = min(total, capacity)
 
 
 def resimulate_training_episode(
@@ -404,10 +433,10 @@ def resimulate_training_episode(
     run: str,
     scenario: str,
     episode: int,
-    buffer: ReplayBuffer | None = None,
+    fill: Sequence[FleetLearner] = (),
 ) -> tuple[str, str]:
     """Re-simulate a committed training episode with its recorded actions, storing its
-    transitions in `buffer` if given; (steps hash re-simulated, steps hash recorded)."""
+    transitions in the buffers of the networks `fill`; (steps hash re-simulated, recorded)."""
     cfg, ring = profile.dqn, profile.ring
     seed = train_seed(profile, episode)
     sim = RingSim(profile, scenario, profile.train.sim_s, controlled=True)
@@ -415,6 +444,7 @@ def resimulate_training_episode(
     with sim:
         state = sim.reset(seed)
         agents, n_veh = sim.agents, sim.draws.n
+        mine = [net.rows(profile, sim.draws.fleet[agents]) for net in fill]
         actions, recorded = recorded_actions(lake, run, "train", scenario, episode, n_veh)
         rows = StepRows(sim.draws.cls, episode, profile.lake.row_group_rows)
         prev_obs = prev_action = None
@@ -423,8 +453,9 @@ def resimulate_training_episode(
             action = rewards = None
             if state.t >= profile.sim.loading_s:
                 obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
-                if buffer is not None and prev_obs is not None:
-                    buffer.add(prev_obs, prev_action, r, obs, mask)
+                if prev_obs is not None:
+                    for net, m in zip(fill, mine, strict=True):
+                        net.buffer.add(prev_obs[m], prev_action[m], r[m], obs[m], mask[m])
                 chosen = actions[row][agents]
                 prev_obs, prev_action = obs, chosen.astype(np.int64)
                 action, rewards = per_vehicle(n_veh, agents, chosen, r)
@@ -465,20 +496,28 @@ def evaluation_episode(
     (`keep`, `random`) episode with its evaluation seed; None if it is already committed."""
     if is_committed(lake, run, phase, scenario, episode):
         return None
-    policy, name = COMPARATORS.get(phase), None
+    policies, name = None, None
+    if phase in COMPARATORS:
+        policies = (COMPARATORS[phase],)
     if phase == "eval":
-        learner = Learner.new(profile.dqn, network_seed(profile, scenario))
-        name = final_checkpoint(lake, run, scenario, profile.train.episodes, learner)
-        policy = greedy(learner)
+        networks, names = {}, []
+        for network in profile.networks():
+            key = fleet_key(profile, network)
+            learner = Learner.new(profile.dqn, network_seed(profile, scenario, key))
+            names.append(
+                final_checkpoint(lake, run, scenario, profile.train.episodes, learner, key)
+            )
+            networks[network] = greedy(learner.online)
+        policies, name = fleet_policies(profile, networks), CHECKPOINT_SEP.join(names)
     seed = eval_seed(profile, episode)
     wall0 = time.perf_counter()
     level = profile.lake.compression_level
     with EpisodeWriter(lake, run, phase, scenario, episode, level) as writer:
         sim, rows, total_reward = play_evaluation(
-            profile, scenario, episode, seed, policy, writer.write_steps, progress
+            profile, scenario, episode, seed, policies, writer.write_steps, progress
         )
         record = _record(profile, phase, sim, seed, rows, wall0)
-        if policy is not None:
+        if policies is not None:
             record["total_reward"] = total_reward
         if phase == "eval":
             record |= {"epsilon": 0.0, "checkpoint": name}
@@ -491,27 +530,10 @@ def evaluation_episode(
     return {"rows": writer.rows, "wall_s": record["wall_s"]}
 
 
-def greedy(learner: Learner) -> Policy:
-    """The trained DQN (`eval`): each AV's best possible action."""
-
-    def act(obs: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return epsilon_greedy(learner.online, obs, mask, 0.0, rng)
-
-    return act
-
-
-def keep_lane(obs: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """`keep`: no AV ever asks for a lane change (action 0 every step)."""
-    return np.full(len(mask), ACTION_KEEP, np.int8)
-
-
-def uniform_random(obs: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """`random`: a uniformly random possible action per AV, from the episode's generator."""
-    return random_valid(mask, rng).astype(np.int8)
-
-
-# The phases whose AV policy needs no training: the comparators of the trained DQN.
-COMPARATORS: dict[str, Policy] = {"keep": keep_lane, "random": uniform_random}
+# The phases whose AV policy needs no training: the comparators of the trained DQN, which drive
+# every AV whatever its fleet.
+COMPARATORS: dict[str, Policy] = SCRIPTED
+CHECKPOINT_SEP = ","  # between the networks' checkpoints in an eval episode's record
 
 
 def play_evaluation(
@@ -519,28 +541,31 @@ def play_evaluation(
     scenario: str,
     episode: int,
     seed: int,
-    policy: Policy | None,
+    policies: Sequence[Policy] | None,
     write: Callable[[pa.RecordBatch], None],
     progress: Progress | None = None,
 ) -> tuple[RingSim, StepRows, float]:
-    """Simulate an evaluation-seed episode: the AVs act by `policy` from the loading period on
-    (the greedy DQN, `keep` or `random`), or not at all (None: the baseline twin). Each record
-    batch of steps goes to `write`; (simulation, rows, total AV reward)."""
+    """Simulate an evaluation-seed episode: the AVs act from the loading period on by
+    `policies` (one for every AV, as the comparators `keep` and `random`, or one per fleet,
+    `fleet_policies`: the greedy DQN of each network in `eval`), or not at all (None: the
+    baseline twin). Each record batch of steps goes to `write`; (simulation, rows, total AV
+    reward)."""
     cfg, ring = profile.dqn, profile.ring
     torch.set_num_threads(cfg.torch_threads)
     rng = seed_episode(seed)
-    sim = RingSim(profile, scenario, profile.sim.sim_s, controlled=policy is not None)
+    sim = RingSim(profile, scenario, profile.sim.sim_s, controlled=policies is not None)
     with sim:
         state = sim.reset(seed)
         agents, n_veh = sim.agents, sim.draws.n
+        av_fleet = sim.draws.fleet[agents]
         rows = StepRows(sim.draws.cls, episode, profile.lake.row_group_rows)
         total_reward = 0.0
         while True:
             action = rewards = None
-            if policy is not None and state.t >= profile.sim.loading_s:
+            if policies is not None and state.t >= profile.sim.loading_s:
                 obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
                 total_reward += float(r.sum())
-                chosen = policy(obs, mask, rng)  # act
+                chosen = act(policies, av_fleet, obs, mask, rng)  # act
                 action, rewards = per_vehicle(n_veh, agents, chosen, r)
             rows.append(state, action, rewards)
             if rows.full:

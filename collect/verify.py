@@ -16,10 +16,15 @@ from pathlib import Path
 
 import torch
 
-from collect.dqn import Learner
+from collect.dqn import QNetwork
+from collect.fleets import fleet_policies, greedy
 from collect.profile import profile_from_dict
-from collect.seeds import network_seed
-from collect.train import COMPARATORS, greedy, play_evaluation, resimulate_training_episode
+from collect.train import (
+    CHECKPOINT_SEP,
+    COMPARATORS,
+    play_evaluation,
+    resimulate_training_episode,
+)
 from lake.writer import StepsHasher, episode_record, run_json_path
 
 
@@ -48,11 +53,15 @@ def verify_episode(lake: Path, run: str, phase: str, scenario: str, episode: int
     if phase == "train":
         resimulated, recorded = resimulate_training_episode(profile, lake, run, scenario, episode)
         return Verdict(recorded, resimulated)
-    policy = COMPARATORS.get(phase)
-    if phase == "eval":
-        learner = Learner.new(profile.dqn, network_seed(profile, scenario))
-        learner.load_state_dict(torch.load(Path(lake) / record["checkpoint"], weights_only=False))
-        policy = greedy(learner)
+    policies = (COMPARATORS[phase],) if phase in COMPARATORS else None
+    if phase == "eval":  # the networks' checkpoints the record names, in the profile's order
+        networks = {}
+        names = record["checkpoint"].split(CHECKPOINT_SEP)
+        for network, name in zip(profile.networks(), names, strict=True):
+            online = QNetwork(profile.dqn.state_size, profile.dqn.hidden)
+            online.load_state_dict(torch.load(Path(lake) / name, weights_only=False)["online"])
+            networks[network] = greedy(online)
+        policies = fleet_policies(profile, networks)
     hasher = StepsHasher()
-    play_evaluation(profile, scenario, episode, record["seed"], policy, hasher.update)
+    play_evaluation(profile, scenario, episode, record["seed"], policies, hasher.update)
     return Verdict(record["steps_sha256"], hasher.hexdigest())

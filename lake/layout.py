@@ -9,6 +9,7 @@
 <lake>/runs/run=<run>/ring.net.xml               the SUMO network the run drove on
 <lake>/runs/run=<run>/writer.lock                held (fcntl) by the collection writing the run
 <lake>/checkpoints/run=<run>/scenario=<scenario>/episode-<NNNNN>.pt
+<lake>/checkpoints/run=<run>/scenario=<scenario>/fleet=<fleet>/episode-<NNNNN>.pt   (with fleets)
 <lake>/catalog.duckdb                            DuckDB views pinned to one version of the lake
 ```
 
@@ -163,12 +164,16 @@ def run_json_glob() -> str:
     return f"runs/run=*/{RUN_JSON}"
 
 
-def checkpoint_dir(lake: Path, run: str, scenario: str) -> Path:
-    return Path(lake) / "checkpoints" / f"run={run}" / f"scenario={scenario}"
+def checkpoint_dir(lake: Path, run: str, scenario: str, fleet: str | None = None) -> Path:
+    """A scenario's checkpoints, or those of one fleet's network where the run has fleets."""
+    folder = Path(lake) / "checkpoints" / f"run={run}" / f"scenario={scenario}"
+    return folder if fleet is None else folder / f"fleet={fleet}"
 
 
-def checkpoint_path(lake: Path, run: str, scenario: str, trained: int) -> Path:
-    return checkpoint_dir(lake, run, scenario) / f"episode-{trained:05d}.pt"
+def checkpoint_path(
+    lake: Path, run: str, scenario: str, trained: int, fleet: str | None = None
+) -> Path:
+    return checkpoint_dir(lake, run, scenario, fleet) / f"episode-{trained:05d}.pt"
 
 
 def parse_checkpoint(path: Path) -> int | None:

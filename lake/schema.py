@@ -12,6 +12,7 @@ CLASSES = ("AV", "HV")  # the dictionary of `cls`, in this order (codes 0 and 1)
 PHASES = ("baseline", "train", "eval", "keep", "random")
 
 CLS_TYPE = pa.dictionary(pa.int8(), pa.string())
+FLEET_TYPE = pa.dictionary(pa.int8(), pa.string())  # a run's fleet names
 
 STEPS = pa.schema(
     [
@@ -44,6 +45,7 @@ VEHICLES = pa.schema(
         pa.field("max_speed_mps", pa.float32(), nullable=False),
         pa.field("depart_lane", pa.int8(), nullable=False),
         pa.field("depart_pos_m", pa.float32(), nullable=False),
+        pa.field("fleet", FLEET_TYPE),
     ]
 )
 
@@ -164,6 +166,12 @@ COLUMNS: dict[str, dict[str, Column]] = {
         ),
         "depart_lane": Column("", "lane the vehicle was inserted on at t = 0"),
         "depart_pos_m": Column("m", "position along the ring it was inserted at, at t = 0"),
+        "fleet": Column(
+            "",
+            "the AV's fleet (a `[[fleets]]` name of the run's profile, drawn from the episode's "
+            "seed; `all` where the profile declares none), the same in every phase of a seed; "
+            "null for HVs",
+        ),
     },
     "episodes": {
         "episode": Column("", "episode number within (run, phase, scenario)"),

@@ -9,6 +9,7 @@ from conftest import run_cli
 
 from collect.profile import load_profile
 
+_FLEETS = 'name = "x"\nscenarios = ["d40_av50"]\n[[fleets]]\nname = "a"\nshare = 0.5\n'
 BAD = {
     "unknown key": (
         'name = "x"\nscenarios = ["d40_av50"]\n[sim]\nstep_len = 1.0\n',
@@ -52,6 +53,53 @@ BAD = {
     "upper-case name": ('name = "X"\nscenarios = ["d40_av50"]\n', "name 'X'"),
     "empty name": ('name = ""\nscenarios = ["d40_av50"]\n', "name ''"),
     "no scenarios": ('name = "x"\nscenarios = []\n', "scenarios"),
+    # fleets: an array of tables, validated like every other key
+    "fleets not tables": ('name = "x"\nscenarios = ["d40_av50"]\nfleets = 2\n', "[[fleets]]"),
+    "fleet unknown key": (
+        _FLEETS + '[[fleets]]\nname = "b"\nshare = 0.5\ncolour = "red"\n',
+        "fleets[1].colour: unknown key; allowed: name, policy, share, shares_network_with",
+    ),
+    "fleet without share": (_FLEETS + '[[fleets]]\nname = "b"\n', "fleets[1].share: missing"),
+    "fleet share out of range": (
+        _FLEETS + '[[fleets]]\nname = "b"\nshare = 0.0\n',
+        "fleets[1].share = 0.0: must be in (0.0, 1.0]",
+    ),
+    "fleet shares not adding up": (
+        _FLEETS + '[[fleets]]\nname = "b"\nshare = 0.4\n',
+        "fleets: shares 0.5 + 0.4 = 0.9: must add up to 1",
+    ),
+    "fleet policy unknown": (
+        _FLEETS + '[[fleets]]\nname = "b"\nshare = 0.5\npolicy = "ppo"\n',
+        "fleets[1].policy = 'ppo': must be one of dqn, keep, random",
+    ),
+    "fleet name repeated": (
+        _FLEETS + '[[fleets]]\nname = "a"\nshare = 0.5\n',
+        "fleets[1].name = 'a': must not repeat",
+    ),
+    "fleet name not a folder": (
+        _FLEETS + '[[fleets]]\nname = "B/1"\nshare = 0.5\n',
+        "fleets[1].name 'B/1'",
+    ),
+    "no dqn fleet": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[[fleets]]\nname = "a"\nshare = 1.0\n'
+        'policy = "keep"\n',
+        'no fleet has policy = "dqn"',
+    ),
+    "sharing an unknown network": (
+        _FLEETS + '[[fleets]]\nname = "b"\nshare = 0.5\nshares_network_with = "c"\n',
+        "fleets[1].shares_network_with = 'c': must name another dqn fleet with a network of its "
+        "own (a)",
+    ),
+    "sharing a keep fleet's network": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[[fleets]]\nname = "a"\nshare = 0.5\n'
+        'policy = "keep"\n[[fleets]]\nname = "b"\nshare = 0.5\nshares_network_with = "a"\n',
+        "fleets[1].shares_network_with = 'a': must name another dqn fleet",
+    ),
+    "a keep fleet sharing a network": (
+        _FLEETS + '[[fleets]]\nname = "b"\nshare = 0.5\npolicy = "keep"\n'
+        'shares_network_with = "a"\n',
+        'only a fleet of policy = "dqn" has a network to share',
+    ),
     "retired key": (
         'name = "x"\nscenarios = ["d40_av50"]\n[train]\ncheckpoint_every = 2\n',
         "train.checkpoint_every: unknown key",

@@ -7,8 +7,8 @@ import pytest
 import sumolib
 
 from collect.network import edge_ids, write_network
-from collect.profile import Profile, vehicle_counts
-from collect.scenario import AV, HV, draw_vehicles
+from collect.profile import Fleet, Profile, fleet_counts, vehicle_counts
+from collect.scenario import AV, HV, NO_FLEET, draw_vehicles
 from collect.seeds import eval_seed, train_seed
 
 # N = round(density · 3 lanes · 1000 m / 1609.344 m), N_AV = round(N · share), halves rounded up;
@@ -44,6 +44,40 @@ def test_draws_are_in_range_and_seeded() -> None:
         pos = np.sort(a.depart_pos_m[a.depart_lane == lane])
         gaps = np.diff(np.r_[pos, pos[0] + 1000.0]) - 5.0
         assert gaps.min() >= 2.5
+
+
+@pytest.mark.parametrize(
+    "n_av, shares, expected",
+    [
+        (98, (0.5, 0.5), (49, 49)),
+        (3, (0.5, 0.5), (2, 1)),  # a tie: the fleet declared first
+        (33, (0.25, 0.25, 0.5), (8, 8, 17)),  # 8.25, 8.25, 16.5: the largest remainder
+        (100, (0.29, 0.71), (29, 71)),  # 0.29 · 100 is 29, not 28.999...
+        (7, (1 / 3, 1 / 3, 1 / 3), (3, 2, 2)),
+        (0, (0.5, 0.5), (0, 0)),
+    ],
+)
+def test_fleet_counts_add_up_to_the_avs(n_av: int, shares: tuple, expected: tuple) -> None:
+    assert fleet_counts(n_av, shares) == expected
+    assert sum(expected) == n_av
+
+
+def test_fleets_are_drawn_last_from_the_seed() -> None:
+    """Fleets change nothing else of the draws; each fleet gets its count, HVs none."""
+    plain = Profile(name="t", scenarios=("d70_av75",))
+    fleets = (Fleet("a", 0.25), Fleet("b", 0.75, policy="keep"))
+    split = Profile(name="t", scenarios=("d70_av75",), fleets=fleets)
+    a, b = draw_vehicles(plain, "d70_av75", 11), draw_vehicles(split, "d70_av75", 11)
+    for field in ("cls", "max_speed_mps", "depart_lane", "depart_pos_m"):
+        assert np.array_equal(getattr(a, field), getattr(b, field))
+    assert a.fleet_names == ("all",) and np.array_equal(a.fleet == 0, a.cls == AV)
+    assert b.fleet_names == ("a", "b")
+    assert np.all(b.fleet[b.cls == HV] == NO_FLEET)
+    assert np.bincount(b.fleet[b.cls == AV]).tolist() == list(fleet_counts(98, (0.25, 0.75)))
+    again, other = draw_vehicles(split, "d70_av75", 11), draw_vehicles(split, "d70_av75", 12)
+    assert np.array_equal(b.fleet, again.fleet)
+    other_avs = other.fleet[other.cls == AV]
+    assert not np.array_equal(b.fleet[b.cls == AV], other_avs)  # not by vehicle index
 
 
 def test_training_and_evaluation_seeds_are_disjoint() -> None:

@@ -229,8 +229,9 @@ def test_report_draws_every_figure_offline(report: Path, smoke_lake: Path, drawn
     with connect(smoke_lake) as con:
         phases = {p for (p,) in con.execute("select distinct phase from episodes").fetchall()}
     assert phases == {"train", "eval", "baseline", "keep", "random"}
-    # a full lake draws every figure but the IDM rings' error (the smoke run has no rings)
-    assert keys == [key for key, *_ in FIGURES if key != "idm_error"]
+    # a full lake draws every figure but the IDM rings' error (the smoke run has no rings) and
+    # the fleets' split (it has one fleet; tests/test_fleets.py draws it)
+    assert keys == [key for key, *_ in FIGURES if key not in ("idm_error", "fleets")]
     assert sorted(drawn["status"]["drawn"]) == sorted(keys)
     assert drawn["selectors"] >= 2  # the scenario pickers and the phase buttons
     for key, tag, width, height, inked in drawn["charts"]:

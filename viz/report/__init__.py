@@ -22,6 +22,7 @@ import duckdb
 from queries.game.data import WINDOWS
 from viz.report import figures_attainment as attainment
 from viz.report import figures_dynamics as dynamics
+from viz.report import figures_fleets as fleets
 from viz.report import figures_game as game
 from viz.report import figures_mechanism as mechanism
 from viz.report.context import Context, Figure
@@ -65,6 +66,8 @@ FIGURES: tuple[tuple[str, str, Callable[[Context], Figure | Missing], str], ...]
         mechanism.lane_change_frequency,
         "fig:LC_compare",
     ),
+    # the paper's future work: several fleets of AVs (drawn only where a run has them)
+    ("fleets", "AVs by fleet", fleets.fleet_split, "sec:conclusion"),
     ("platoons", "Platooning over time", dynamics.platoon_dynamics, "sec:spatial_metric"),
     (
         "hellinger",

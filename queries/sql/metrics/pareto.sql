@@ -6,10 +6,10 @@
 -- (cut at the episode's end); its baseline twin is sampled over the same window when
 -- twin_window = 'eval' (the default: a paired comparison over the same stretch of simulated
 -- time, defined even when the baseline never settles), or over the twin's own window when
--- twin_window = 'own' (twins that never settle then drop out). A class's mean speed pools the
--- vehicle-timesteps of all sampled episodes of the scenario. Speeds and verdicts are null when
--- no episode of the scenario can be sampled; short_of lists the failing classes ('AV', 'HV',
--- 'AV,HV'), null when the scenario is Pareto-efficient.
+-- twin_window = 'own' (twins that never settle then drop out): `pareto_windows`. A class's
+-- mean speed pools the vehicle-timesteps of all sampled episodes of the scenario. Speeds and
+-- verdicts are null when no episode of the scenario can be sampled; short_of lists the failing
+-- classes ('AV', 'HV', 'AV,HV'), null when the scenario is Pareto-efficient.
 create or replace macro pareto(
     taus := [0, 0.01, 0.02, 0.03, 0.04, 0.05],
     twin_window := 'eval',
@@ -18,84 +18,15 @@ create or replace macro pareto(
     hold_s := 20,
     window_s := 600
 ) as table
-with settled_eval as (
-    -- each phase its own reference to equilibrium, so that each computes its phase only
+with windows as (
     select *
-    from equilibrium(
+    from pareto_windows(
+        twin_window := twin_window,
         speed_tol := speed_tol,
         spacing_tol := spacing_tol,
         hold_s := hold_s,
         window_s := window_s
     )
-    where phase = 'eval'
-),
-
-settled_baseline as (
-    select *
-    from equilibrium(
-        speed_tol := speed_tol,
-        spacing_tol := spacing_tol,
-        hold_s := hold_s,
-        window_s := window_s
-    )
-    where phase = 'baseline'
-),
-
-twins as (
-    select
-        ev.run,
-        ev.scenario,
-        ev.episode,
-        bl.episode as twin_episode
-    from episodes as ev
-    inner join episodes as bl
-        on
-            bl.run = ev.run
-            and bl.scenario = ev.scenario
-            and bl.seed = ev.seed
-            and bl.phase = 'baseline'
-    where ev.phase = 'eval'
-),
-
-paired as (
-    select
-        w.run,
-        w.scenario,
-        w.episode,
-        w.twin_episode,
-        q.window_start_s as eval_start_s,
-        q.window_end_s as eval_end_s,
-        case when twin_window = 'own' then b.window_start_s else q.window_start_s end
-            as twin_start_s,
-        case when twin_window = 'own' then b.window_end_s else q.window_end_s end
-            as twin_end_s
-    from twins as w
-    inner join settled_eval as q
-        on q.run = w.run and q.scenario = w.scenario and q.episode = w.episode
-    inner join settled_baseline as b
-        on b.run = w.run and b.scenario = w.scenario and b.episode = w.twin_episode
-),
-
-windows as (
-    select
-        run,
-        'eval' as phase,
-        scenario,
-        episode,
-        eval_start_s as start_s,
-        eval_end_s as end_s
-    from paired
-    where eval_start_s is not null and twin_start_s is not null
-    union all
-    select
-        run,
-        'baseline' as phase,
-        scenario,
-        twin_episode as episode,
-        twin_start_s as start_s,
-        twin_end_s as end_s
-    from paired
-    where eval_start_s is not null and twin_start_s is not null
 ),
 
 class_speeds as (
@@ -114,19 +45,22 @@ class_speeds as (
         / nullif(sum(s.n_hv) filter (where s.phase = 'baseline'), 0) as hv_baseline_mps
     from step_counts as s
     inner join windows as w using (run, phase, scenario, episode)
-    where s.phase in ('eval', 'baseline') and s.t >= w.start_s and s.t < w.end_s
+    where
+        w.sampled
+        and s.phase in ('eval', 'baseline')
+        and s.t >= w.start_s
+        and s.t < w.end_s
     group by all
 ),
 
 scenarios as (
     select
-        w.run,
-        w.scenario,
+        run,
+        scenario,
         count(*) as n_eval_episodes,
-        count(*) filter (where p.eval_start_s is not null and p.twin_start_s is not null)
-            as n_episodes
-    from twins as w
-    left join paired as p using (run, scenario, episode)
+        count(*) filter (where sampled) as n_episodes
+    from windows
+    where phase = 'eval'
     group by all
 ),
 
