@@ -41,8 +41,8 @@ def test_every_column_is_documented_once_in_schema_order() -> None:
 def test_an_undocumented_column_is_refused() -> None:
     import pyarrow as pa
 
-    schema = SCHEMAS["vehicles"].append(pa.field("fleet", pa.string()))
-    with pytest.raises(KeyError, match="undocumented \\['fleet'\\]"):
+    schema = SCHEMAS["vehicles"].append(pa.field("colour", pa.string()))
+    with pytest.raises(KeyError, match="undocumented \\['colour'\\]"):
         column_rows(schema, COLUMNS["vehicles"])
 
 
