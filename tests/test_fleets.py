@@ -7,6 +7,7 @@ import json
 import shutil
 from pathlib import Path
 
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 import torch
@@ -286,3 +287,40 @@ def test_the_report_shows_every_fleet(fleet_lake: tuple[Path, Path], tmp_path: P
     assert "AVs by fleet" in page
     for fleet in SHARES:
         assert f"<td>{fleet}</td>" in page
+
+
+def test_rounds_of_two_actors_train_each_fleet(
+    fleet_lake: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """`train.actors = 2`: the actors play every fleet's policy with the round's weights of each
+    network, and the learner stores and updates per network: the same lake whatever the
+    workers, checkpoints per network after each round, the keep fleet at action 0."""
+    text = fleet_lake[0].read_text().replace("[train]\n", "[train]\nactors = 2\n")
+    profile = tmp_path / "fleets_k2.toml"
+    profile.write_text(text)
+    hashes = []
+    for workers in (1, 2):
+        lake = tmp_path / f"w{workers}"
+        run_cli("collect", "run", "--profile", str(profile), "--lake", str(lake), "--phases",
+                "train", "--workers", str(workers))  # fmt: skip
+        hashes.append(
+            {
+                f.episode: pq.read_table(f.path(lake, "episodes"))["steps_sha256"][0].as_py()
+                for f in delta.committed_files(lake, "episodes")
+            }
+        )
+        for fleet in ("solo", "pair"):
+            saved = checkpoints(lake, "fleets", SCENARIO, fleet)
+            assert [n for n, _ in saved] == [2, 3]  # rounds (0, 1) and (2)
+            assert torch.load(saved[-1][1], weights_only=False)["updates"] > 0
+    assert sorted(hashes[0]) == [0, 1, 2] and hashes[0] == hashes[1]
+    keepers = {
+        f.episode: pc.filter(table["veh"], pc.equal(table["fleet"], "keepers"))
+        for f in delta.committed_files(lake, "vehicles")
+        if (table := pq.read_table(f.path(lake, "vehicles")))
+    }
+    for f in delta.committed_files(lake, "steps"):
+        steps = pq.read_table(f.path(lake, "steps"), columns=["veh", "action"])
+        mine = pc.filter(steps["action"], pc.is_in(steps["veh"], keepers[f.episode]))
+        assert len(keepers[f.episode]) == 6 and mine.null_count < len(mine)
+        assert pc.max(mine).as_py() == 0  # keep, wherever they act

@@ -55,6 +55,7 @@ nulls, never sentinel numbers.
 <lake>/episodes/run=<run>/phase=<phase>/scenario=<scenario>/episode-<NNNNN>.parquet
 <lake>/runs/run=<run>/run.json            <lake>/runs/run=<run>/ring.net.xml
 <lake>/checkpoints/run=<run>/scenario=<scenario>/episode-<NNNNN>.pt
+<lake>/checkpoints/run=<run>/scenario=<scenario>/fleet=<fleet>/episode-<NNNNN>.pt  ([[fleets]])
 <lake>/catalog.duckdb
 ```
 

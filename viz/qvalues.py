@@ -66,6 +66,11 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
     from collect.dqn import QNetwork, build_states
     from collect.profile import profile_from_dict
 
+    if "," in checkpoint:  # `collect.train.CHECKPOINT_SEP`: one checkpoint per fleet's network
+        return Missing(
+            "episodes.checkpoint",
+            f"{key} ran several networks (fleets: {checkpoint}); Q-values are drawn for one",
+        )
     path = Path(lake) / checkpoint
     if not path.exists():
         return Missing("episodes.checkpoint", f"{checkpoint} is not in the lake {lake}")
