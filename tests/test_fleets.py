@@ -11,6 +11,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 import torch
+import vl_convert
 from conftest import run_cli
 
 from collect.checkpoint import checkpoints
@@ -283,6 +284,8 @@ def test_the_report_shows_every_fleet(fleet_lake: tuple[Path, Path], tmp_path: P
     assert {(r["fleet"], r["phase"]) for r in rows} == {
         (f, p) for f in SHARES for p in ("eval", "baseline")
     }
+    svg = vl_convert.vegalite_to_svg(spec)  # a valid Vega-Lite spec, drawn with its bars
+    assert svg.count("<path") >= len(SHARES) * 2
     page = (tmp_path / "fleets" / "index.html").read_text()
     assert "AVs by fleet" in page
     for fleet in SHARES:
