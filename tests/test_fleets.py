@@ -3,10 +3,12 @@ real CLI (SUMO, lake, catalog), its draws, checkpoints, policies, relations and 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
@@ -15,7 +17,9 @@ import vl_convert
 from conftest import run_cli
 
 from collect.checkpoint import checkpoints
+from collect.fleets import fleet_policies, new_learners
 from collect.profile import fleet_counts, load_profile
+from collect.train import train_scenario
 from lake import delta
 from lake.catalog import connect
 from lake.layout import checkpoint_dir
@@ -327,3 +331,30 @@ def test_rounds_of_two_actors_train_each_fleet(
         mine = pc.filter(steps["action"], pc.is_in(steps["veh"], keepers[f.episode]))
         assert len(keepers[f.episode]) == 6 and mine.null_count < len(mine)
         assert pc.max(mine).as_py() == 0  # keep, wherever they act
+
+
+def test_a_shared_network_learns_from_both_fleets(tmp_path: Path) -> None:
+    """`shares_network_with`: the two dqn fleets drive by one network, which stores both
+    fleets' transitions and has the one checkpoint folder."""
+    path = tmp_path / "shared.toml"
+    path.write_text(
+        PROFILE.replace('name = "pair"\n', 'name = "pair"\nshares_network_with = "solo"\n')
+    )
+    profile = load_profile(path)
+    profile = dataclasses.replace(profile, train=dataclasses.replace(profile.train, episodes=2))
+    assert profile.networks() == ("solo",)
+    (net,) = new_learners(profile, SCENARIO)
+    av_fleet = np.array([0, 1, 2, 0, 1, 2], np.int8)
+    assert net.rows(profile, av_fleet).tolist() == [0, 1, 3, 4]
+    solo = object()
+    policies = fleet_policies(profile, {"solo": solo})
+    assert policies[0] is solo and policies[1] is solo and policies[2] is not solo
+
+    train_scenario(profile, tmp_path / "lake", "shared", SCENARIO)
+    saved = checkpoints(tmp_path / "lake", "shared", SCENARIO, "solo")
+    assert [n for n, _ in saved] == [1, 2]
+    assert not checkpoint_dir(tmp_path / "lake", "shared", SCENARIO, "pair").exists()
+    state = torch.load(saved[-1][1], weights_only=False)
+    decisions = round((profile.train.sim_s - profile.sim.loading_s) / profile.sim.step_s) + 1
+    # 12 + 6 AVs per transition, one transition fewer than decisions per episode
+    assert state["stored"] == [(decisions - 1) * 18] * 2
