@@ -73,11 +73,15 @@ class Dqn:
 
     state_size: int = field(default=200, metadata=_range(9, 10_000))
     sensing_radius_m: float = field(default=100.0, metadata=_range(1.0, 10_000.0))
-    state_encoding: str = field(default="relative", metadata={"choices": ("relative", "absolute")})
+    state_encoding: str = field(
+        default="relative", metadata={"choices": ("relative", "absolute", "lanes")}
+    )
     speed_scale_mps: float = field(default=30.0, metadata=_range(0.0, 100.0, lo_open=True))
     hidden: tuple[int, ...] = field(default=(256, 128, 64), metadata=_range(1, 4096))
     w_speed: float = field(default=0.1, metadata=_range(0.0, 100.0))
     w_lane_change: float = field(default=1.0, metadata=_range(0.0, 1000.0))
+    dueling: bool = False
+    double: bool = False
     gamma: float = field(default=0.99, metadata=_range(0.0, 1.0, hi_open=True))
     batch_size: int = field(default=64, metadata=_range(1, 65_536))
     buffer_size: int = field(default=1_000_000, metadata=_range(1, 10_000_000))

@@ -59,7 +59,7 @@ from collect.checkpoint import (
     remove_checkpoints_after,
     save_checkpoint,
 )
-from collect.dqn import Learner, QNetwork, epsilon, learning_rate, observe, update
+from collect.dqn import Learner, QNetwork, epsilon, learning_rate, observe, q_network, update
 from collect.fleets import (
     SCRIPTED,
     FleetLearner,
@@ -290,7 +290,7 @@ def play_training_episode(job: Act, progress: Progress | None = None) -> Played:
     torch.set_num_threads(cfg.torch_threads)
     networks = {}
     for network, weights in job.weights.items():
-        online = QNetwork(cfg.state_size, cfg.hidden)
+        online = q_network(cfg)
         online.load_state_dict({k: torch.tensor(v) for k, v in weights.items()})
         networks[network] = greedy(online, job.epsilon)
     policies = fleet_policies(profile, networks)

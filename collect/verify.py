@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from collect.dqn import QNetwork
+from collect.dqn import q_network
 from collect.fleets import fleet_policies, greedy
 from collect.profile import profile_from_dict
 from collect.train import (
@@ -58,7 +58,7 @@ def verify_episode(lake: Path, run: str, phase: str, scenario: str, episode: int
         networks = {}
         names = record["checkpoint"].split(CHECKPOINT_SEP)
         for network, name in zip(profile.networks(), names, strict=True):
-            online = QNetwork(profile.dqn.state_size, profile.dqn.hidden)
+            online = q_network(profile.dqn)
             online.load_state_dict(torch.load(Path(lake) / name, weights_only=False)["online"])
             networks[network] = greedy(online)
         policies = fleet_policies(profile, networks)

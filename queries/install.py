@@ -71,6 +71,7 @@ MANIFEST = (
     "pareto",
     "fleet_pareto",
     "policy_check",
+    "policy_gain_split",
     "convergence",
     # game: what the bargaining-game benchmark reads
     "benchmark_cells",
