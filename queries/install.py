@@ -43,6 +43,7 @@ MANIFEST = (
     "units",
     "config",
     "fleets",
+    "vehicle_fleets",
     "step_features",
     "step_stats_from_steps",
     "step_stats_defaults",

@@ -8,6 +8,7 @@ import json
 import shutil
 from pathlib import Path
 
+import duckdb
 import numpy as np
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
@@ -24,6 +25,7 @@ from lake import delta
 from lake.catalog import connect
 from lake.layout import checkpoint_dir
 from lake.writer import retract_episode
+from queries.install import sql_files
 
 # d25_av50: 47 vehicles, 24 AVs: 12 learn in `solo`, 6 in `pair`, 6 keep their lane.
 PROFILE = """
@@ -358,3 +360,25 @@ def test_a_shared_network_learns_from_both_fleets(tmp_path: Path) -> None:
     decisions = round((profile.train.sim_s - profile.sim.loading_s) / profile.sim.step_s) + 1
     # 12 + 6 AVs per transition, one transition fewer than decisions per episode
     assert state["stored"] == [(decisions - 1) * 18] * 2
+
+
+def test_vehicle_fleets_reads_a_lake_from_before_fleets() -> None:
+    """A lake collected before fleets has no `vehicles.fleet`: its AVs are in the one fleet
+    `all`, so the per-fleet relations (and the catalog that binds them) read it too."""
+    con = duckdb.connect()
+    keys = "'r' as run, 'eval' as phase, 's' as scenario, 0 as episode, v as veh"
+    cls = "case when v < 2 then 'AV' else 'HV' end as cls"
+    view = sql_files()["vehicle_fleets"].read_text()
+    con.execute(f"create table vehicles as select {keys}, {cls} from range(3) as t(v)")
+    con.execute(view)
+    assert con.sql("select veh, fleet from vehicle_fleets order by veh").fetchall() == [
+        (0, "all"), (1, "all"), (2, None)
+    ]  # fmt: skip
+    con.execute(
+        f"create or replace table vehicles as select {keys}, {cls}, "
+        "case when v < 2 then 'f' || v end as fleet from range(3) as t(v)"
+    )
+    con.execute(view)
+    assert con.sql("select veh, fleet from vehicle_fleets order by veh").fetchall() == [
+        (0, "f0"), (1, "f1"), (2, None)
+    ]  # fmt: skip

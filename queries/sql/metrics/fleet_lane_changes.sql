@@ -13,7 +13,7 @@ with freq as (
         v.fleet,
         f.lane_changes
     from lane_change_freq(from_s := from_s) as f
-    inner join vehicles as v using (run, phase, scenario, episode, veh)
+    inner join vehicle_fleets as v using (run, phase, scenario, episode, veh)
     where f.cls = 'AV'
 ),
 

@@ -34,7 +34,7 @@ fleet_rows as (
         s.speed_mps
     from steps as s
     inner join windows as w using (run, phase, scenario, episode)
-    inner join vehicles as v using (run, phase, scenario, episode, veh)
+    inner join vehicle_fleets as v using (run, phase, scenario, episode, veh)
     where
         s.phase in ('eval', 'baseline')
         and s.cls = 'AV'
@@ -61,7 +61,7 @@ run_fleets as (
         e.scenario,
         v.fleet
     from episodes as e
-    inner join vehicles as v using (run, phase, scenario, episode)
+    inner join vehicle_fleets as v using (run, phase, scenario, episode)
     where e.phase = 'eval' and v.fleet is not null
 ),
 

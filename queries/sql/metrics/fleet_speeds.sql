@@ -15,7 +15,7 @@ with av_rows as (
         s.speed_mps
     from steps as s
     inner join config as c using (run)
-    inner join vehicles as v using (run, phase, scenario, episode, veh)
+    inner join vehicle_fleets as v using (run, phase, scenario, episode, veh)
     where s.cls = 'AV' and s.t >= coalesce(from_s, c.loading_s)
 ),
 
