@@ -52,7 +52,7 @@ paired as (
     where d.phase = 'eval'
 ),
 
-episodes as (
+paired_episodes as (
     select
         run,
         scenario,
@@ -73,7 +73,7 @@ final as (
         avg(p.speed_diff_mps) as speed_diff_mps,
         sum(p.reward_diff) / any_value(e.n_episodes) as reward_diff_per_episode
     from paired as p
-    inner join episodes as e on p.run = e.run and p.scenario = e.scenario
+    inner join paired_episodes as e on p.run = e.run and p.scenario = e.scenario
     group by p.run, p.scenario, p.moved
 )
 
