@@ -16,6 +16,7 @@ import pytest
 import torch
 import vl_convert
 from conftest import run_cli
+from test_viz_report import open_report, problems
 
 from collect.checkpoint import checkpoints
 from collect.fleets import fleet_policies, new_learners
@@ -296,6 +297,16 @@ def test_the_report_shows_every_fleet(fleet_lake: tuple[Path, Path], tmp_path: P
     assert "AVs by fleet" in page
     for fleet in SHARES:
         assert f"<td>{fleet}</td>" in page
+    # drawn in the headless browser, as the other figures are (tests/test_viz_report.py)
+    drawn = open_report(tmp_path / "fleets" / "index.html", tmp_path / "chromium",
+                        tmp_path / "browser")  # fmt: skip
+    errors, requests = problems(drawn["events"])
+    assert drawn["state"] == "done" and errors == [] and requests == []
+    assert "fleets" in drawn["status"]["drawn"]
+    (chart,) = [c for c in drawn["charts"] if c[0] == "fleets"]
+    _, tag, width, height, inked = chart
+    assert tag in ("CANVAS", "svg") and width >= 200 and height >= 150
+    assert inked >= 2000  # bars, not an empty frame
 
 
 def test_rounds_of_two_actors_train_each_fleet(
