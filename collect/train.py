@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -73,7 +73,7 @@ from collect.fleets import (
 from collect.profile import Profile
 from collect.scenario import AV
 from collect.seeds import eval_seed, learner_rng, network_seed, seed_episode, train_seed
-from collect.sim import NO_ACTION, RingSim
+from collect.sim import NO_ACTION, RingSim, StepState
 from collect.steps import StepRows, vehicles_table
 from lake.writer import (
     AlreadyCommitted,
@@ -91,6 +91,62 @@ PROGRESS_EVERY_S = 50.0  # simulated seconds between progress reports
 
 class TrainingError(RuntimeError):
     """A training that cannot resume: its replay buffer cannot be rebuilt from the lake."""
+
+
+class EpisodeSteps:
+    """The one stepping loop of every episode (training, re-simulation, actor, evaluation):
+    from the ring's first state after `reset`, each step records every vehicle's row (each full
+    record batch to `write`) and steps on. From the end of the loading period, where the AVs
+    decide, iterating yields what they see at each step, (states, possible actions, rewards),
+    and the caller answers with `act(chosen)` before the next step is simulated:
+
+        steps = EpisodeSteps(sim, state, rows, write)
+        for obs, mask, r in steps:
+            steps.act(policy(obs, mask))
+    """
+
+    def __init__(
+        self,
+        sim: RingSim,
+        state: StepState,
+        rows: StepRows,
+        write: Callable[[pa.RecordBatch], None],
+        decides: bool = True,
+        progress: Progress | None = None,
+    ) -> None:
+        self.sim, self.state, self.rows, self.write = sim, state, rows, write
+        self.decides, self.progress = decides, progress
+        self._chosen: np.ndarray | None = None
+
+    def act(self, chosen: np.ndarray) -> None:
+        """The AVs' actions at the step just yielded (one per AV, in `sim.agents` order)."""
+        self._chosen = chosen
+
+    def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        sim, rows, state = self.sim, self.rows, self.state
+        profile = sim.profile
+        cfg, ring = profile.dqn, profile.ring
+        agents = sim.agents
+        every = _progress_steps(profile)
+        while True:
+            action = rewards = None
+            if self.decides and state.t >= profile.sim.loading_s:  # the AVs decide from here on
+                obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
+                self._chosen = None
+                yield obs, mask, r
+                if self._chosen is None:
+                    raise RuntimeError(f"no action for the AVs at t = {state.t:g} s: call act()")
+                action, rewards = per_vehicle(sim.draws.n, agents, self._chosen, r)
+            rows.append(state, action, rewards)
+            if rows.full:
+                self.write(rows.take())
+            if self.progress is not None and sim.k % every == 0:
+                self.progress(rows.episode, state.t)
+            if sim.done:
+                break
+            state = sim.step(action)
+        if rows.used:
+            self.write(rows.take())
 
 
 def train_scenario(
@@ -154,7 +210,7 @@ def train_episode(
     """One episode of the serial protocol (`train.actors` = 1): each step observes, stores
     (each network its fleets' transitions), acts (each fleet by its policy) and updates (each
     network); then the checkpoints, then the commit. The result, None if committed."""
-    cfg, ring = profile.dqn, profile.ring
+    cfg = profile.dqn
     warm, eps, lr = exploration(profile, e)
     for net in nets:
         net.learner.set_learning_rate(lr)
@@ -167,7 +223,7 @@ def train_episode(
     writer = EpisodeWriter(lake, run, "train", scenario, e, profile.lake.compression_level)
     with sim, writer:
         state = sim.reset(seed)
-        agents, n_veh = sim.agents, sim.draws.n
+        agents = sim.agents
         av_fleet = sim.draws.fleet[agents]
         mine = [net.rows(profile, av_fleet) for net in nets]  # each network's AV rows
         rows = StepRows(sim.draws.cls, e, profile.lake.row_group_rows)
@@ -175,34 +231,22 @@ def train_episode(
         losses: list[float] = []
         total_reward, decisions = 0.0, 0
         stored_now = [0] * len(nets)
-        while True:
-            action = rewards = None
-            if state.t >= profile.sim.loading_s:  # the AVs decide from here on
-                obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
-                total_reward += float(r.sum())
-                if prev_obs is not None:  # store (s_{t-1}, a_{t-1}, r_t, s_t)
-                    for j, (net, m) in enumerate(zip(nets, mine, strict=True)):
-                        net.buffer.add(prev_obs[m], prev_action[m], r[m], obs[m], mask[m])
-                        stored_now[j] += len(m)
-                chosen = act(policies, av_fleet, obs, mask, rng)  # act
-                prev_obs, prev_action = obs, chosen.astype(np.int64)
-                decisions += 1
-                if not warm and decisions % cfg.train_every_steps == 0:
-                    for net in nets:
-                        loss = update(net.learner, net.buffer, cfg, rng)  # update
-                        if loss is not None:
-                            losses.append(loss)
-                action, rewards = per_vehicle(n_veh, agents, chosen, r)
-            rows.append(state, action, rewards)
-            if rows.full:
-                writer.write_steps(rows.take())
-            if progress is not None and sim.k % _progress_steps(profile) == 0:
-                progress(e, state.t)
-            if sim.done:
-                break
-            state = sim.step(action)
-        if rows.used:
-            writer.write_steps(rows.take())
+        steps = EpisodeSteps(sim, state, rows, writer.write_steps, True, progress)
+        for obs, mask, r in steps:
+            total_reward += float(r.sum())
+            if prev_obs is not None:  # store (s_{t-1}, a_{t-1}, r_t, s_t)
+                for j, (net, m) in enumerate(zip(nets, mine, strict=True)):
+                    net.buffer.add(prev_obs[m], prev_action[m], r[m], obs[m], mask[m])
+                    stored_now[j] += len(m)
+            chosen = act(policies, av_fleet, obs, mask, rng)  # act
+            steps.act(chosen)
+            prev_obs, prev_action = obs, chosen.astype(np.int64)
+            decisions += 1
+            if not warm and decisions % cfg.train_every_steps == 0:
+                for net in nets:
+                    loss = update(net.learner, net.buffer, cfg, rng)  # update
+                    if loss is not None:
+                        losses.append(loss)
         for net, now in zip(nets, stored_now, strict=True):  # before the commit
             net.stored.append(now)
             save_checkpoint(lake, run, scenario, e + 1, net.learner, net.stored, net.key)
@@ -286,7 +330,7 @@ def play_training_episode(job: Act, progress: Progress | None = None) -> Played:
     """An actor's training episode: the AVs act epsilon-greedily with the round's weights (no
     update), from the episode's seed as in the serial protocol; nothing is written."""
     profile, e = job.profile, job.episode
-    cfg, ring = profile.dqn, profile.ring
+    cfg = profile.dqn
     torch.set_num_threads(cfg.torch_threads)
     networks = {}
     for network, weights in job.weights.items():
@@ -302,26 +346,14 @@ def play_training_episode(job: Act, progress: Progress | None = None) -> Played:
     seen: list[tuple[np.ndarray, ...]] = []  # (states, possible actions, rewards, actions)
     with sim:
         state = sim.reset(seed)
-        agents, n_veh = sim.agents, sim.draws.n
+        agents = sim.agents
         av_fleet = sim.draws.fleet[agents]
         rows = StepRows(sim.draws.cls, e, profile.lake.row_group_rows)
-        while True:
-            action = rewards = None
-            if state.t >= profile.sim.loading_s:
-                obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
-                chosen = act(policies, av_fleet, obs, mask, rng)  # act
-                seen.append((obs, mask, r, chosen))
-                action, rewards = per_vehicle(n_veh, agents, chosen, r)
-            rows.append(state, action, rewards)
-            if rows.full:
-                batches.append(rows.take())
-            if progress is not None and sim.k % _progress_steps(profile) == 0:
-                progress(e, state.t)
-            if sim.done:
-                break
-            state = sim.step(action)
-        if rows.used:
-            batches.append(rows.take())
+        steps = EpisodeSteps(sim, state, rows, batches.append, True, progress)
+        for obs, mask, r in steps:
+            chosen = act(policies, av_fleet, obs, mask, rng)  # act
+            steps.act(chosen)
+            seen.append((obs, mask, r, chosen))
     obs, mask, reward, action = (np.stack(part) for part in zip(*seen, strict=True))
     record = _record(profile, "train", sim, seed, rows, wall0) | {
         "total_reward": float(reward.sum()),
@@ -437,37 +469,25 @@ def resimulate_training_episode(
 ) -> tuple[str, str]:
     """Re-simulate a committed training episode with its recorded actions, storing its
     transitions in the buffers of the networks `fill`; (steps hash re-simulated, recorded)."""
-    cfg, ring = profile.dqn, profile.ring
     seed = train_seed(profile, episode)
     sim = RingSim(profile, scenario, profile.train.sim_s, controlled=True)
     hasher = StepsHasher()
     with sim:
         state = sim.reset(seed)
-        agents, n_veh = sim.agents, sim.draws.n
+        agents = sim.agents
         mine = [net.rows(profile, sim.draws.fleet[agents]) for net in fill]
-        actions, recorded = recorded_actions(lake, run, "train", scenario, episode, n_veh)
+        actions, recorded = recorded_actions(lake, run, "train", scenario, episode, sim.draws.n)
         rows = StepRows(sim.draws.cls, episode, profile.lake.row_group_rows)
         prev_obs = prev_action = None
-        row = 0  # the state's row in `actions`
-        while True:
-            action = rewards = None
-            if state.t >= profile.sim.loading_s:
-                obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
-                if prev_obs is not None:
-                    for net, m in zip(fill, mine, strict=True):
-                        net.buffer.add(prev_obs[m], prev_action[m], r[m], obs[m], mask[m])
-                chosen = actions[row][agents]
-                prev_obs, prev_action = obs, chosen.astype(np.int64)
-                action, rewards = per_vehicle(n_veh, agents, chosen, r)
-            rows.append(state, action, rewards)
-            row += 1
-            if rows.full:
-                hasher.update(rows.take())
-            if sim.done:
-                break
-            state = sim.step(action)
-        if rows.used:
-            hasher.update(rows.take())
+        first_k = sim.k  # the step of the first recorded state: row 0 of `actions`
+        steps = EpisodeSteps(sim, state, rows, hasher.update)
+        for obs, mask, r in steps:
+            if prev_obs is not None:
+                for net, m in zip(fill, mine, strict=True):
+                    net.buffer.add(prev_obs[m], prev_action[m], r[m], obs[m], mask[m])
+            chosen = actions[sim.k - first_k][agents]
+            steps.act(chosen)
+            prev_obs, prev_action = obs, chosen.astype(np.int64)
     return hasher.hexdigest(), recorded
 
 
@@ -550,33 +570,21 @@ def play_evaluation(
     `fleet_policies`: the greedy DQN of each network in `eval`), or not at all (None: the
     baseline twin). Each record batch of steps goes to `write`; (simulation, rows, total AV
     reward)."""
-    cfg, ring = profile.dqn, profile.ring
+    cfg = profile.dqn
     torch.set_num_threads(cfg.torch_threads)
     rng = seed_episode(seed)
     sim = RingSim(profile, scenario, profile.sim.sim_s, controlled=policies is not None)
     with sim:
         state = sim.reset(seed)
-        agents, n_veh = sim.agents, sim.draws.n
+        agents = sim.agents
         av_fleet = sim.draws.fleet[agents]
         rows = StepRows(sim.draws.cls, episode, profile.lake.row_group_rows)
         total_reward = 0.0
-        while True:
-            action = rewards = None
-            if policies is not None and state.t >= profile.sim.loading_s:
-                obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
-                total_reward += float(r.sum())
-                chosen = act(policies, av_fleet, obs, mask, rng)  # act
-                action, rewards = per_vehicle(n_veh, agents, chosen, r)
-            rows.append(state, action, rewards)
-            if rows.full:
-                write(rows.take())
-            if progress is not None and sim.k % _progress_steps(profile) == 0:
-                progress(episode, state.t)
-            if sim.done:
-                break
-            state = sim.step(action)
-        if rows.used:
-            write(rows.take())
+        decides = policies is not None
+        steps = EpisodeSteps(sim, state, rows, write, decides, progress)
+        for obs, mask, r in steps:
+            total_reward += float(r.sum())
+            steps.act(act(policies, av_fleet, obs, mask, rng))  # act
     return sim, rows, total_reward
 
 
