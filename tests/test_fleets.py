@@ -375,18 +375,19 @@ def test_a_shared_network_learns_from_both_fleets(tmp_path: Path) -> None:
 
 def test_vehicle_fleets_reads_a_lake_from_before_fleets() -> None:
     """A lake collected before fleets has no `vehicles.fleet`: its AVs are in the one fleet
-    `all`, so the per-fleet relations (and the catalog that binds them) read it too."""
+    `all`, so the per-fleet relations (and the catalog that binds them) read it too (from the
+    catalog's `vehicle_records`, the vehicles view as a table)."""
     con = duckdb.connect()
     keys = "'r' as run, 'eval' as phase, 's' as scenario, 0 as episode, v as veh"
     cls = "case when v < 2 then 'AV' else 'HV' end as cls"
     view = sql_files()["vehicle_fleets"].read_text()
-    con.execute(f"create table vehicles as select {keys}, {cls} from range(3) as t(v)")
+    con.execute(f"create table vehicle_records as select {keys}, {cls} from range(3) as t(v)")
     con.execute(view)
     assert con.sql("select veh, fleet from vehicle_fleets order by veh").fetchall() == [
         (0, "all"), (1, "all"), (2, None)
     ]  # fmt: skip
     con.execute(
-        f"create or replace table vehicles as select {keys}, {cls}, "
+        f"create or replace table vehicle_records as select {keys}, {cls}, "
         "case when v < 2 then 'f' || v end as fleet from range(3) as t(v)"
     )
     con.execute(view)
