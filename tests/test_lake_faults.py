@@ -278,8 +278,9 @@ def _tmpfs(folder: Path, options: str):
     mounted = subprocess.run(
         ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)], capture_output=True
     )
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.decode().strip()}")
+    # the full and read-only disks are the lake's own fault handling: without a tmpfs the test
+    # fails (CI runs as root, where the mount works), it never passes unchecked
+    assert mounted.returncode == 0, f"cannot mount a tmpfs: {mounted.stderr.decode().strip()}"
     try:
         yield folder
     finally:
