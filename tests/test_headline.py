@@ -169,12 +169,26 @@ def test_where_no_lane_change_was_possible_the_dqn_is_neither_passed_nor_failed(
         f"{NEVER} no lane change was possible (the DQN's and random's episodes are keep's, hash "
         "for hash): nothing learned to judge there"
     )
-    # a DQN that never changes lane where random does: judged, and a tie with keep fails
+    # a DQN that never changes lane where random does and earns more: judged, and a tie with
+    # keep fails
     kept = rows.with_columns(pl.Series("random_same_as_keep", [False, False]))
     assert [p["status"] for p in policy_verdict(kept, [SETTLES, NEVER])["scenarios"]] == [
         "passed",
         "failed",
     ]
+    # ... unless random's changes earn less than keeping the lane: the DQN learned to keep it
+    learned = kept.with_columns(pl.Series("dqn_beats_random", [True, True]))
+    v = policy_verdict(learned, [SETTLES, NEVER])
+    assert v["status"] == "passed"
+    assert [p["status"] for p in v["scenarios"]] == ["passed", "learned keep"]
+    assert v["line"] == (
+        f"the DQN's AVs earn more reward than under keep and under random in {SETTLES}; in "
+        f"{NEVER} it learned never to change lane (its episodes are keep's, hash for hash, and "
+        "earn more than random's)"
+    )
+    assert policy_verdict(learned.filter(pl.col("scenario") == NEVER), [NEVER])["status"] == (
+        "not checked"
+    )
     only_same = policy_verdict(rows.filter(pl.col("scenario") == NEVER), [NEVER])
     assert only_same["status"] == "not checked"
 

@@ -57,6 +57,8 @@ POLICY_WORDS = {
     "passed": "beats keep and random",
     "same as keep": "no lane change possible: the DQN's and random's episodes are keep's, hash "
     "for hash, so there is nothing learned to judge",
+    "learned keep": "learned never to change lane: its episodes are keep's, hash for hash, and "
+    "earn more than random's",
     "not checked": "not checked: no keep/random episodes",
 }
 CONVERGENCE_RELATION = "convergence"  # per run and scenario: when the training curve flattened
@@ -334,7 +336,10 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
     failed, else "not checked" (never an unmeasured success). A scenario whose eval episodes
     are keep's, hash for hash (`same_as_keep`: the DQN's AVs never changed lane), neither
     passes nor fails when random's are keep's too (no lane change was ever possible): nothing
-    was learned there to judge, and the line says so."""
+    was learned there to judge, and the line says so. Where random's are not keep's and earn
+    less, the DQN has learned never to change lane, the better of the two trivial policies
+    there ("learned keep"): not a loss to keep, and the line names those scenarios apart from
+    the ones it beats."""
     per = []
     names = list(scenarios) + sorted(
         set(rows["scenario"].to_list() if rows is not None else []) - set(scenarios)
@@ -349,6 +354,8 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
             status = "not checked"
         elif same:
             status = "same as keep"
+        elif row.get("same_as_keep") and beats_random:
+            status = "learned keep"
         elif beats_keep and beats_random is not False:
             status = "passed"
         else:
@@ -370,7 +377,7 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
         return [p["scenario"] for p in per if p["status"] == status]
 
     failed, unchecked, same = having("failed"), having("not checked"), having("same as keep")
-    passed = having("passed")
+    passed, kept = having("passed"), having("learned keep")
     below_keep = [p["scenario"] for p in per if p["status"] == "failed" and not p["dqn_beats_keep"]]
     below_random = [
         p["scenario"] for p in per if p["status"] == "failed" and p["dqn_beats_random"] is False
@@ -379,6 +386,11 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
         f"; in {', '.join(same)} no lane change was possible (the DQN's and random's episodes "
         "are keep's, hash for hash): nothing learned to judge there"
         if same
+        else ""
+    ) + (
+        f"; in {', '.join(kept)} it learned never to change lane (its episodes are keep's, hash "
+        "for hash, and earn more than random's)"
+        if kept
         else ""
     )
     if failed:
