@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from collect.executors import EXECUTORS, ExecutorError, make_executor
-from collect.network import write_network
+from collect.network import network_xml
 from collect.profile import (
     PROFILE_DIR,
     ProfileError,
@@ -82,9 +81,8 @@ def run_command(args: argparse.Namespace) -> int:
 
 def _collect(profile, selected, scenarios, phases, run: str, lake: Path, executor, workers) -> int:
     try:  # the run keeps the profile as loaded: --scenarios and --phases select parts of it
-        with tempfile.TemporaryDirectory(prefix="ringlake-net-") as tmp:
-            network, _ = write_network(profile.ring, profile.vehicles, Path(tmp))
-            write_run(lake, run, profile.to_dict(), files={NETWORK_FILE: network})
+        network = network_xml(profile.ring).encode()
+        write_run(lake, run, profile.to_dict(), files={NETWORK_FILE: network})
         cleanup = prepare_run(lake, run)
     except ValueError as e:
         return _usage_error(str(e))

@@ -1,7 +1,9 @@
 """The ring for your own agents: a PettingZoo `ParallelEnv` and a Gymnasium single-agent wrapper.
 
-Both are thin wrappers over the built-in simulation (`collect.sim.RingSim`) with the built-in
-agents' observations, action masks and rewards (`collect.dqn.observe`): one agent per AV,
+Both are thin wrappers over the built-in loop of an episode's steps (`collect.train.EpisodeSteps`
+over `collect.sim.RingSim`: the loop of training, evaluation and re-simulation, suspended at each
+control step until the agents' actions come), with the built-in agents' observations, action
+masks and rewards (`collect.dqn.observe`): one agent per AV,
 `av_0`, `av_1`, ... in the order of the AVs' vehicle indices (the AV count is fixed by the
 scenario, so `possible_agents` is known before `reset`).
 
@@ -27,7 +29,6 @@ process: one episode at a time per process, whichever environment object runs it
 
 from __future__ import annotations
 
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -40,14 +41,14 @@ import pyarrow.parquet as pq
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from collect.dqn import observe, random_valid, reward_parts
-from collect.network import write_network
+from collect.dqn import random_valid, reward_parts
+from collect.network import network_xml
 from collect.profile import Profile, check_name, load_profile, parse_scenario, vehicle_counts
 from collect.scenario import AV
 from collect.seeds import eval_seed, train_seed
 from collect.sim import ACTION_KEEP, N_ACTIONS, RingSim, StepState
 from collect.steps import StepRows, vehicles_table
-from collect.train import _record, per_vehicle, play_evaluation
+from collect.train import EpisodeSteps, _record, play_evaluation
 from lake.schema import NETWORK_FILE
 from lake.writer import EpisodeWriter, episode_file, is_committed, write_run
 
@@ -77,22 +78,41 @@ class Observation:
     truncated: bool  # the episode's time limit is reached
 
 
-class _Recording:
-    """One episode on its way into the lake: the rows so far and its writer."""
+class _Episode:
+    """The episode under way: the built-in loop over its steps (`collect.train.EpisodeSteps`,
+    suspended at each control step until the agents' actions come), its rows, and where
+    recording, its writer."""
 
-    def __init__(self, lake: Path, run: str, phase: str, scenario: str, episode: int, seed: int,
-                 profile: Profile, sim: RingSim) -> None:  # fmt: skip
-        self.episode, self.seed, self.wall0 = episode, seed, time.perf_counter()
-        self.writer = EpisodeWriter(
-            lake, run, phase, scenario, episode, profile.lake.compression_level
-        )
-        self.rows = StepRows(sim.draws.cls, episode, profile.lake.row_group_rows)
+    def __init__(self, sim: RingSim, state: StepState, episode: int, seed: int,
+                 writer: EpisodeWriter | None) -> None:  # fmt: skip
+        self.seed, self.wall0, self.writer = seed, time.perf_counter(), writer
+        self.rows = StepRows(sim.draws.cls, episode, sim.profile.lake.row_group_rows)
+        write = _discard if writer is None else writer.write_steps
+        self.steps = EpisodeSteps(sim, state, self.rows, write)
+        self._decisions = iter(self.steps)
         self.total_reward = 0.0
 
-    def append(self, state: StepState, action: np.ndarray | None, reward: np.ndarray | None):
-        self.rows.append(state, action, reward)
-        if self.rows.full:
-            self.writer.write_steps(self.rows.take())
+    def next(self, chosen: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The AVs' actions at the step last yielded (None before the first), the episode on
+        to its next control step; that step's (states, possible actions, rewards)."""
+        if chosen is not None:
+            self.steps.act(chosen)
+        decision = next(self._decisions)
+        self.total_reward += float(decision[2].sum())
+        return decision
+
+    def finish(self, chosen: np.ndarray) -> None:
+        """The last state's actions (never carried out): its rows, the episode's last batch."""
+        self.steps.act(chosen)
+        for _ in self._decisions:
+            raise RuntimeError("the episode went on after its time limit")
+
+    def close(self) -> None:
+        self._decisions.close()
+
+
+def _discard(batch: object) -> None:
+    """Where the rows of an episode that is not recorded go."""
 
 
 class RingEnv(ParallelEnv):
@@ -136,7 +156,7 @@ class RingEnv(ParallelEnv):
         self.episode_seed: int | None = None  # the current episode's seed
         self._obs: Observation | None = None
         self._state: StepState | None = None
-        self._recording: _Recording | None = None
+        self._episode: _Episode | None = None
         self.lake, self.run, self.policy, self.baselines = None, run, policy, baselines
         if lake is not None:
             if run is None or policy is None:
@@ -144,9 +164,8 @@ class RingEnv(ParallelEnv):
             check_name(run, "run")
             check_name(policy, "policy")
             self.lake = Path(lake)
-            with tempfile.TemporaryDirectory(prefix="ringlake-net-") as tmp:
-                network, _ = write_network(profile.ring, profile.vehicles, Path(tmp))
-                write_run(self.lake, run, run_snapshot(profile, policy), {NETWORK_FILE: network})
+            network = network_xml(profile.ring).encode()
+            write_run(self.lake, run, run_snapshot(profile, policy), {NETWORK_FILE: network})
 
     # -- spaces: one object per environment, the same for every agent
     def observation_space(self, agent: str) -> spaces.Box:
@@ -179,17 +198,14 @@ class RingEnv(ParallelEnv):
         if self.lake is not None and self.phase == "eval" and self.baselines:
             self._record_baseline_twin()  # before this episode's SUMO starts: one per process
         state = self.sim.reset(self.episode_seed)
+        writer = None
         if self.lake is not None:
-            self._recording = _Recording(
-                self.lake, self.run, self.phase, self.scenario, self.episode, self.episode_seed,
-                self.profile, self.sim,
-            )  # fmt: skip
-        try:
-            while state.t < self.profile.sim.loading_s:  # loading: no actions, no agents yet
-                if self._recording is not None:
-                    self._recording.append(state, None, None)
-                state = self.sim.step(None)
-            return self._observe(state)
+            level = self.profile.lake.compression_level
+            writer = EpisodeWriter(self.lake, self.run, self.phase, self.scenario, self.episode,
+                                   level)  # fmt: skip
+        self._episode = _Episode(self.sim, state, self.episode, self.episode_seed, writer)
+        try:  # the loading period (no actions, no agents yet), up to the first control step
+            return self._observe(self._episode.next(None))
         except BaseException:
             self._abort()
             raise
@@ -206,46 +222,42 @@ class RingEnv(ParallelEnv):
             )
         # an impossible lane change is a keep: the lane does not exist
         chosen = np.where(obs.mask[np.arange(len(chosen)), chosen], chosen, ACTION_KEEP)
-        action, rewards = per_vehicle(sim.draws.n, sim.agents, chosen.astype(np.int8), obs.reward)
         try:
-            if self._recording is not None:
-                self._recording.append(self._state, action, rewards)
-            return self._observe(sim.step(action))
+            return self._observe(self._episode.next(chosen.astype(np.int8)))
         except BaseException:
             self._abort()
             raise
 
-    def _observe(self, state: StepState) -> Observation:
-        sim, cfg, ring = self.sim, self.profile.dqn, self.profile.ring
-        states, mask, r = observe(state, sim.agents, cfg, ring.lanes, ring.length_m)
+    def _observe(self, decision: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Observation:
+        sim, cfg = self.sim, self.profile.dqn
+        states, mask, r = decision
+        self._state = state = self._episode.steps.state
         parts = reward_parts(state.speed_mps[sim.agents], state.lane_change[sim.agents], cfg)
-        self._state = state
         self._obs = Observation(state.t, states, mask, r, parts, sim.done)
-        if self._recording is not None:
-            self._recording.total_reward += float(r.sum())
         if sim.done:
             self._finish()
         return self._obs
 
     def _finish(self) -> None:
-        """The episode's end: commit it if recording (its last row's action is keep), free SUMO."""
-        rec, sim = self._recording, self.sim
-        if rec is not None:
-            keep = np.full(len(sim.agents), ACTION_KEEP, np.int8)
-            rec.append(self._state, *per_vehicle(sim.draws.n, sim.agents, keep, self._obs.reward))
-            if rec.rows.used:
-                rec.writer.write_steps(rec.rows.take())
-            record = _record(self.profile, self.phase, sim, rec.seed, rec.rows, rec.wall0)
-            record["total_reward"] = rec.total_reward
-            rec.writer.commit(vehicles_table(sim.draws, sim.ids, rec.episode), record)
-            self._recording = None
+        """The episode's end: its last rows (their action keep), the commit if recording, SUMO
+        freed."""
+        episode, sim = self._episode, self.sim
+        episode.finish(np.full(len(sim.agents), ACTION_KEEP, np.int8))
+        if episode.writer is not None:
+            record = _record(self.profile, self.phase, sim, episode.seed, episode.rows,
+                             episode.wall0)  # fmt: skip
+            record["total_reward"] = episode.total_reward
+            episode.writer.commit(vehicles_table(sim.draws, sim.ids, self.episode), record)
+        self._episode = None
         sim.close()
 
     def _abort(self) -> None:
-        """Drop an unfinished recording (nothing of it becomes visible) and free SUMO."""
-        if self._recording is not None:
-            self._recording.writer.abort()
-            self._recording = None
+        """Drop an unfinished episode (nothing of a recording becomes visible) and free SUMO."""
+        if self._episode is not None:
+            self._episode.close()
+            if self._episode.writer is not None:
+                self._episode.writer.abort()
+            self._episode = None
         self.sim.close()
 
     def _next_episode(self) -> int:

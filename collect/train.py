@@ -98,7 +98,8 @@ class EpisodeSteps:
     from the ring's first state after `reset`, each step records every vehicle's row (each full
     record batch to `write`) and steps on. From the end of the loading period, where the AVs
     decide, iterating yields what they see at each step, (states, possible actions, rewards),
-    and the caller answers with `act(chosen)` before the next step is simulated:
+    and the caller answers with `act(chosen)` before the next step is simulated (`state` is
+    the ring's state at the step last yielded):
 
         steps = EpisodeSteps(sim, state, rows, write)
         for obs, mask, r in steps:
@@ -129,6 +130,7 @@ class EpisodeSteps:
         agents = sim.agents
         every = _progress_steps(profile)
         while True:
+            self.state = state  # the step's state, for callers that read more of it
             action = rewards = None
             if self.decides and state.t >= profile.sim.loading_s:  # the AVs decide from here on
                 obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)

@@ -330,18 +330,18 @@ def code_version() -> str:
 
 
 def write_run(
-    lake: Path, run: str, profile: dict[str, Any], files: dict[str, Path] | None = None
+    lake: Path, run: str, profile: dict[str, Any], files: dict[str, bytes] | None = None
 ) -> dict[str, Any]:
     """Record the run (profile snapshot, code version, creation time), or return the existing one.
 
-    `files` are copied beside `run.json` under the given names (the network the run drives on),
-    each published by rename. A run is resumable only with the profile it was started with;
+    `files` (name: content) are written beside `run.json` (the network the run drives on), each
+    published by rename. A run is resumable only with the profile it was started with;
     raises ValueError otherwise.
     """
     path = run_json_path(lake, run)
     path.parent.mkdir(parents=True, exist_ok=True)
-    for name, source in (files or {}).items():
-        publish_bytes(path.parent / name, Path(source).read_bytes(), replace=False)
+    for name, content in (files or {}).items():
+        publish_bytes(path.parent / name, content, replace=False)
     profile = json.loads(json.dumps(profile))  # as it reads back: tuples become lists
     if path.exists():
         existing = json.loads(path.read_text())
