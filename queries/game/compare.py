@@ -251,7 +251,9 @@ def surplus_points(game: Game, cells: pl.DataFrame, gains: pl.DataFrame) -> pl.D
         rho_hv=round_half_up("rho_hv_vpm"), rho_av=round_half_up("rho_av_vpm")
     )
     drl = drl.filter((pl.col("rho_hv") >= 1) & (pl.col("rho_av") >= 1))
-    joined = drl.join(gains, on=["run", "scenario", "episode", "t0_s"], how="inner")
+    joined = drl.join(
+        gains, on=["run", "scenario", "episode", "t0_s"], how="inner", maintain_order="left"
+    )  # the cells' order (the relation's), so that the regression's sums run in one order
     e = game.solve(joined["rho_hv"].to_numpy(), joined["rho_av"].to_numpy())
     return joined.select(
         "scenario", "episode", "section", "t0_s", "rho_hv", "rho_av", "rho_vpm", "gain"
@@ -322,7 +324,7 @@ def idm_check_by_density(points: pl.DataFrame) -> pl.DataFrame:
             mean_error_mps=err.mean(),
             mae_mps=err.abs().mean(),
         )
-        .sort(["cls", "density_vpm"], descending=[True, False])
+        .sort(["cls", "density_vpm", "scenario"], descending=[True, False, False])
     )
 
 

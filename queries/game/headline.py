@@ -300,8 +300,10 @@ def episode_regression(surplus: pl.DataFrame) -> Regression | None:
     (episodes are independent runs; their cells and steps are not)."""
     if surplus.is_empty():
         return None
-    per = surplus.group_by("scenario", "episode").agg(
-        gain=pl.col("gain").mean(), surplus_pct=pl.col("surplus_pct").mean()
+    per = (
+        surplus.group_by("scenario", "episode")
+        .agg(gain=pl.col("gain").mean(), surplus_pct=pl.col("surplus_pct").mean())
+        .sort("scenario", "episode")  # the fit's sums in one order, so its digits are the same
     )
     try:
         return regress(per["gain"].to_numpy(), per["surplus_pct"].to_numpy())

@@ -33,7 +33,9 @@ def lane_change_frequency(ctx: Context) -> Figure | Missing:
         [ctx.loading_s, ctx.run, ctx.run],
     )
     # the system panel: both classes together, as the paper's left panel
-    system = freq.group_by("scenario", "phase", "lane_changes").agg(pl.col("vehicles").sum())
+    system = freq.group_by("scenario", "phase", "lane_changes", maintain_order=True).agg(
+        pl.col("vehicles").sum()
+    )
     phases = [p for p in POLICY_LABELS if p in set(freq["phase"].to_list())]
     width = BAR_SLOT / len(phases)
     freq = pl.concat(
