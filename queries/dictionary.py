@@ -1,10 +1,10 @@
 """The relations `install` adds to a catalog, as DuckDB's own catalog describes them.
 
 `relations()` installs every relation into a throwaway in-memory catalog over an empty lake (the
-lake's own views at their schema, no rows), then reads back from DuckDB what it holds: each table
-macro's parameters (`duckdb_functions()`) with their defaults (DuckDB's `EXPORT DATABASE` writes
-each macro's signature back as SQL: `duckdb_functions()` has no column for defaults), the views
-and tables (`duckdb_views()`, `duckdb_tables()`), and the output columns of each with their
+lake's own views at their schema, no rows), then reads back from DuckDB what it holds: each
+relation's kind and each table macro's parameters (`catalog_relations`) with their defaults
+(DuckDB's `EXPORT DATABASE` writes each macro's signature back as SQL: `duckdb_functions()` has
+no column for defaults), and the output columns of each with their
 types (`DESCRIBE`; a macro's required parameters are bound to NULL, which types nothing). So a
 description cannot drift from what the catalog runs; `tests/test_viz_columns.py` checks that a
 real lake's catalog has the same columns. The one prose line per relation is the first paragraph
@@ -22,6 +22,7 @@ import duckdb
 
 from lake.catalog import view_sql
 from queries.install import DEFAULTS, MANIFEST, SQL_DIR, install, sql_files
+from queries.relations import catalog_relations
 
 # the folders of queries/sql/ in the manifest's order, then the tables materialised by install
 GROUPS = ("staging", "metrics", "game", "tests", "materialised")
@@ -52,22 +53,6 @@ class Relation:
             p.name if p.default is None else f"{p.name} := {p.default}" for p in self.parameters
         )
         return f"{self.name}({', '.join(args)})"
-
-
-def catalog_names(con: duckdb.DuckDBPyConnection) -> dict[str, str]:
-    """Every relation of the catalog, by name: its kind."""
-    rows = con.execute(
-        """
-        select function_name, 'macro' from duckdb_functions()
-        where function_type = 'table_macro' and database_name = current_database()
-        union all
-        select view_name, 'view' from duckdb_views()
-        where not internal and database_name = current_database()
-        union all
-        select table_name, 'table' from duckdb_tables() where database_name = current_database()
-        """
-    ).fetchall()
-    return dict(rows)
 
 
 def _split_top_level(text: str) -> list[str]:
@@ -162,21 +147,16 @@ def describe(
     con: duckdb.DuckDBPyConnection, names: list[str], signatures: dict[str, tuple[Parameter, ...]]
 ) -> list[Relation]:
     """The relations `names` of the catalog `con`, in the manifest's order within each group."""
-    kinds = catalog_names(con)
+    catalog = catalog_relations(con)
     files = sql_files()
     root = SQL_DIR.parent.parent
     order = {name: i for i, name in enumerate(MANIFEST)}
     out = []
     for name in names:
-        kind = kinds[name]
+        kind, listed = catalog[name]
         path = files.get(name)
         params = signatures.get(name, ())
-        listed = con.execute(
-            "select parameters from duckdb_functions() where function_name = ? "
-            "and function_type = 'table_macro' and database_name = current_database()",
-            [name],
-        ).fetchall()
-        if kind == "macro" and [list(p) for (p,) in listed] != [[p.name for p in params]]:
+        if kind == "macro" and listed != [p.name for p in params]:
             raise ValueError(f"{name}: its exported signature is not what duckdb_functions lists")
         out.append(
             Relation(
@@ -199,7 +179,5 @@ def relations() -> list[Relation]:
         with duckdb.connect() as con:
             for statement in view_sql(Path(tmp) / "lake"):
                 con.execute(statement)
-            lake_own = set(catalog_names(con))
-            install(con)
-            names = [n for n in catalog_names(con) if n not in lake_own]
-            return describe(con, names, _signatures(con, Path(tmp)))
+            install(con)  # one relation per name of the manifest (tests/test_queries_handbuilt.py)
+            return describe(con, list(MANIFEST), _signatures(con, Path(tmp)))

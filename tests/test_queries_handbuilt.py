@@ -15,12 +15,12 @@ from scipy import stats
 
 from collect.sim import ring_leaders
 from lake import delta
-from lake.catalog import build_catalog, connect
+from lake.catalog import build_catalog, connect, view_sql
 from lake.layout import DataFile, new_token
 from lake.schema import CLASSES, STEPS, VEHICLES
 from lake.writer import EpisodeWriter, episode_files, file_sha256, write_run
-from queries.install import DEFAULTS, install
-from queries.relations import fetch
+from queries.install import DEFAULTS, MANIFEST, install, materialise, sql_files
+from queries.relations import catalog_relations, fetch
 from queries.significance import lane_change_significance
 
 RUN = "hand"
@@ -126,6 +126,31 @@ class HandLake:
 
 def rows_of(con: duckdb.DuckDBPyConnection, sql: str, params: dict | None = None) -> list[dict]:
     return con.sql(sql, params=params).to_arrow_table().to_pylist()
+
+
+def test_every_sql_file_defines_one_relation_named_as_the_file(tmp_path: Path) -> None:
+    """Installed in the manifest's order, each `.sql` file (and each table `install` builds)
+    adds exactly one relation to the catalog, the one of its name, and redefines none."""
+    files = sql_files()
+    tables = {"units"} | {f"{name}_defaults" for name in DEFAULTS}
+    assert set(MANIFEST) == set(files) | tables and not set(files) & tables
+    assert len(MANIFEST) == len(set(MANIFEST))
+    with duckdb.connect() as con:
+        for statement in view_sql(tmp_path / "no-lake"):  # the lake's own views, no rows
+            con.execute(statement)
+        first, *rest = MANIFEST
+        assert first == "catalog_relations"  # which lists every other relation
+        con.execute(files[first].read_text())
+        before = set(catalog_relations(con))
+        assert first in before
+        for name in rest:
+            if name in tables:
+                materialise(con, name)
+            else:
+                con.execute(files[name].read_text())
+            after = set(catalog_relations(con))
+            assert after - before == {name}, name
+            before = after
 
 
 @pytest.fixture
@@ -257,6 +282,7 @@ def test_a_profile_with_loading_s_50_drops_exactly_the_first_50_s(tmp_path: Path
         ((loading_s,),) = con.sql("select loading_s from config").fetchall()
         freq = rows_of(con, "select phase, lane_changes from lane_change_freq() where veh = 0")
         eq = rows_of(con, "select phase, eq_t_s from equilibrium()")
+        fleets = rows_of(con, "select phase, fleet, n_rows from fleet_speeds() order by phase")
         ((first_gain_t,),) = con.sql("select min(t) from spatial_org_gain_summary()").fetchall()
         cells = fetch(con, "benchmark_cells", of_run=RUN).to_pylist()
         ((first_step_gain_t,),) = con.sql(
@@ -266,6 +292,8 @@ def test_a_profile_with_loading_s_50_drops_exactly_the_first_50_s(tmp_path: Path
     assert loading_s == 50.0
     assert sorted(r["lane_changes"] for r in freq) == [2, 2]  # t = 50 and 60, not 40
     assert sorted(r["eq_t_s"] for r in eq) == [50.0, 50.0]  # settled from t = 1 s on
+    # the AVs' rows from t = 50 s on: 2 AVs x 71 steps (t = 50 ... 120 s)
+    assert [(r["phase"], r["n_rows"]) for r in fleets] == [("baseline", 142), ("eval", 142)]
     assert first_gain_t == 50.0 and first_step_gain_t == 50.0
     assert min(c["t0_s"] for c in cells) == 56.0  # the first 8 s interval starting at >= 50 s
     assert {c["t0_s"] for c in cells} == set(np.arange(56.0, 120.0, 8.0))

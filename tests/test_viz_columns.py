@@ -13,7 +13,9 @@ from polars.testing import assert_frame_equal
 
 from lake.catalog import connect, view_sql
 from lake.schema import COLUMNS, PARTITION_KEYS, PARTITIONS, RUNS, SCHEMAS, duckdb_type
-from queries.dictionary import catalog_names, describe, relations
+from queries.dictionary import describe, relations
+from queries.install import sql_files
+from queries.relations import catalog_relations
 from viz.columns import column_rows, markdown
 
 
@@ -68,10 +70,11 @@ def test_the_relations_documented_are_the_real_catalogs(smoke_lake: Path) -> Non
     with duckdb.connect() as con:  # the lake's own relations: its views of an empty lake
         for statement in view_sql(smoke_lake.parent / "no-lake"):
             con.execute(statement)
-        lake_own = set(catalog_names(con))
+        con.execute(sql_files()["catalog_relations"].read_text())  # which lists them
+        lake_own = set(catalog_relations(con)) - {"catalog_relations"}
     signatures = {r.name: r.parameters for r in documented}
     with connect(smoke_lake) as con:
-        names = [n for n in catalog_names(con) if n not in lake_own]
+        names = [n for n in catalog_relations(con) if n not in lake_own]
         assert sorted(names) == sorted(signatures)  # every relation, and only those
         real = describe(con, names, signatures)  # raises if a macro's parameters differ
     assert [(r.name, r.kind, r.columns) for r in real] == [
