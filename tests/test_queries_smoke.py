@@ -154,6 +154,8 @@ def test_edie_cells_match_numpy(steps: Steps, con: duckdb.DuckDBPyConnection) ->
         assert row["density_vpkm_lane"] == pytest.approx(row["tts_s"] / area * 1000 / 3)
         if row["tts_s"] > 0:
             assert row["speed_mps"] == pytest.approx(row["ttd_m"] / row["tts_s"])
+        else:  # no vehicle-time in the cell: no speed
+            assert row["speed_mps"] is None
 
 
 def _find(parent: dict[int, int], v: int) -> int:
@@ -251,6 +253,8 @@ def test_dispersion_and_equilibrium_match_numpy(
         row = got[(*steps.keys[int(pairs[0, g])], float(pairs[1, g]))]
         if np.isfinite(speed_sd[g]):
             assert row["speed_sd"] == pytest.approx(speed_sd[g], rel=1e-6)
+        else:  # every vehicle at standstill: no coefficient of variation
+            assert row["speed_sd"] is None
         assert row["spacing_sd"] == pytest.approx(spacing_sd[g], rel=1e-6)
 
     expected = {}
@@ -318,8 +322,8 @@ def test_pareto_matches_numpy(
                 speeds.setdefault((s.keys[ev][1], phase, is_av), []).append(part)
     rows = fetch(con, "pareto", **tolerances).to_pylist()
     got = {(r["scenario"], round(r["tau"], 2)): r for r in rows}
-    if speed_tol > 0.2:
-        assert any(r["n_episodes"] > 0 for r in rows)  # the comparison is not vacuous
+    # the looser tolerances compare some episodes (not vacuous), the paper's none (see above)
+    assert any(r["n_episodes"] > 0 for r in rows) == (speed_tol > 0.2)
     assert {scenario for scenario, _ in got} == {s.keys[ev][1] for ev, _ in twins}
     for (scenario, tau), row in got.items():
         if (scenario, "eval", True) not in speeds:
