@@ -52,8 +52,7 @@ def build_states(
         return out
     if cfg.state_encoding == "lanes":
         return _lane_slots(s, agents, cfg, lanes, ring_m, out)
-    x, y, u = s.x_m, s.y_m, s.speed_mps
-    lane = s.lane.astype(np.float64)
+    x, y = s.x_m, s.y_m
     d2 = np.square(x[agents, None] - x[None, :]) + np.square(y[agents, None] - y[None, :])
     d2[np.arange(m), agents] = np.inf  # an agent is not its own neighbour
     d2[d2 > cfg.sensing_radius_m**2] = np.inf
@@ -63,6 +62,25 @@ def build_states(
     # long); slots beyond the vehicles in range are zeroed below
     order = np.argsort(d2, axis=1, kind="stable")[:, :k]
     present = np.isfinite(np.take_along_axis(d2, order, axis=1))
+    return encode_states(s, agents, order, present, cfg, lanes, ring_m, out)
+
+
+def encode_states(
+    s: StepState,
+    agents: np.ndarray,
+    order: np.ndarray,
+    present: np.ndarray,
+    cfg: Dqn,
+    lanes: int,
+    ring_m: float,
+    out: np.ndarray,
+) -> np.ndarray:
+    """`out` filled with each agent's own features and those of its neighbours `order`
+    [agents, k] (vehicle indices, nearest first; zeros where not `present`), in the "relative"
+    or "absolute" encoding (`build_states`)."""
+    m, k = order.shape
+    x, y, u = s.x_m, s.y_m, s.speed_mps
+    lane = s.lane.astype(np.float64)
     is_av = s.cls == AV
     top = max(lanes - 1, 1)
     if cfg.state_encoding == "absolute":

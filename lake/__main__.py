@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import duckdb
@@ -28,24 +29,23 @@ Ctrl-D or .quit  leave
 SQL statements end with ';' (read only: SELECT, EXPLAIN, DESCRIBE, SHOW, SUMMARIZE)"""
 
 
-def _positive(value: str) -> int:
-    try:
-        number = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not a whole number") from None
-    if number < 1:
-        raise argparse.ArgumentTypeError(f"{number}: must be at least 1")
-    return number
+def _whole(noun: str, minimum: int, below: str) -> Callable[[str], int]:
+    """An argparse type: a whole number (`noun` names it) of at least `minimum`."""
+
+    def parse(value: str) -> int:
+        try:
+            number = int(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{value!r} is not {noun}") from None
+        if number < minimum:
+            raise argparse.ArgumentTypeError(f"{number}: {below}")
+        return number
+
+    return parse
 
 
-def _version(value: str) -> int:
-    try:
-        number = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not a table version") from None
-    if number < 0:
-        raise argparse.ArgumentTypeError(f"{number}: versions start at 0")
-    return number
+_positive = _whole("a whole number", 1, "must be at least 1")
+_version = _whole("a table version", 0, "versions start at 0")
 
 
 def _error(message: str, code: int = 2) -> int:

@@ -9,7 +9,6 @@ whatever the number of workers, and a round cut short resumes to the uninterrupt
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import random
 import signal
@@ -26,11 +25,10 @@ from conftest import ROOT, run_cli
 
 from collect.checkpoint import checkpoints
 from collect.dqn import (
-    NEIGHBOUR_FEATURES,
-    OWN_FEATURES,
     Learner,
     ReplayBuffer,
     build_states,
+    encode_states,
     epsilon,
     epsilon_greedy,
     learning_rate,
@@ -40,7 +38,6 @@ from collect.dqn import (
 )
 from collect.dqn import update as td_step
 from collect.profile import load_profile
-from collect.scenario import AV
 from collect.seeds import network_seed, seed_episode, train_seed
 from collect.sim import NO_ACTION, RingSim
 from collect.steps import StepRows
@@ -214,12 +211,12 @@ def test_a_round_cut_short_resumes_to_the_uninterrupted_hashes(tmp_path: Path) -
 
 def all_pairs_states(s, agents, cfg, lanes: int, ring_m: float) -> np.ndarray:
     """The state vectors as `build_states` built them before it sorted once (main until issue
-    11): the k nearest by a partition, then a lexsort by (distance, vehicle index)."""
+    11): the k nearest by a partition, then a lexsort by (distance, vehicle index); encoded
+    alike (`encode_states`)."""
     n_slots = neighbour_slots(cfg.state_size)
     m = len(agents)
     out = np.zeros((m, cfg.state_size), dtype=np.float32)
-    x, y, u = s.x_m, s.y_m, s.speed_mps
-    lane = s.lane.astype(np.float64)
+    x, y = s.x_m, s.y_m
     d2 = np.square(x[agents, None] - x[None, :]) + np.square(y[agents, None] - y[None, :])
     d2[np.arange(m), agents] = np.inf
     d2[d2 > cfg.sensing_radius_m**2] = np.inf
@@ -233,26 +230,7 @@ def all_pairs_states(s, agents, cfg, lanes: int, ring_m: float) -> np.ndarray:
     rank = np.lexsort((nearest, near_d2), axis=1)
     order = np.take_along_axis(nearest, rank, axis=1)
     present = np.isfinite(np.take_along_axis(near_d2, rank, axis=1))
-    is_av = s.cls == AV
-    top = max(lanes - 1, 1)
-    if cfg.state_encoding == "absolute":
-        own = np.stack([x[agents], y[agents], u[agents], lane[agents]], axis=1)
-        feats = np.stack([x, y, u, lane, is_av.astype(np.float64)], axis=1)[order]
-    else:
-        radius = ring_m / (2 * math.pi)
-        v = cfg.speed_scale_mps
-        own = np.stack(
-            [x[agents] / radius, y[agents] / radius, u[agents] / v, lane[agents] / top], 1
-        )
-        table = np.stack([s.pos_m, lane / top, u / v, lane / top, np.where(is_av, 1.0, -1.0)], 1)
-        feats = table[order]
-        ahead = (feats[:, :, 0] - s.pos_m[agents, None] + ring_m / 2) % ring_m - ring_m / 2
-        feats[:, :, 0] = ahead / cfg.sensing_radius_m
-        feats[:, :, 1] -= lane[agents, None] / top
-    feats[~present] = 0.0
-    out[:, :OWN_FEATURES] = own
-    out[:, OWN_FEATURES : OWN_FEATURES + k * NEIGHBOUR_FEATURES] = feats.reshape(m, -1)
-    return out
+    return encode_states(s, agents, order, present, cfg, lanes, ring_m, out)
 
 
 def test_states_from_one_sort_equal_the_all_pairs_ones_bit_for_bit() -> None:

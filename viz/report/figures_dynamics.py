@@ -38,7 +38,7 @@ RASTER_SCALE = 2  # raster pixels per drawn pixel: sharp in the 2x PNG too
 
 
 def _profile_value(ctx: Context, path: str) -> float:
-    """A number from the run's profile snapshot, e.g. `$.sim.loading_s`."""
+    """A number from the run's profile snapshot, e.g. `$.ring.length_m`."""
     row = ctx.one("select cast(profile -> ? as double) from runs where run = ?", [path, ctx.run])
     if row is None or row[0] is None:
         raise LookupError(f"run {ctx.run!r}: its profile has no {path}")
@@ -129,7 +129,7 @@ def platoon_dynamics(ctx: Context) -> Figure | Missing:
             ("ps", "Ps: platoons per AV", "Ps"),
             ("size", "mean platoon size", "AVs per platoon"),
         ),
-        _profile_value(ctx, "$.sim.loading_s"),
+        ctx.loading_s,
     )
     return Figure(
         "platoons",
@@ -159,7 +159,7 @@ def hellinger_dynamics(ctx: Context) -> Figure | Missing:
             ("h1", "1-D: AV and HV shares over the lanes", "H1"),
             ("h2", "2-D: over lanes × 10 cells", "H2"),
         ),
-        _profile_value(ctx, "$.sim.loading_s"),
+        ctx.loading_s,
     )
     return Figure(
         "hellinger",
@@ -270,7 +270,7 @@ def time_space(ctx: Context) -> Figure | Missing:
     ring_m = _profile_value(ctx, "$.ring.length_m")
     lanes = int(_profile_value(ctx, "$.ring.lanes"))
     step_s = _profile_value(ctx, "$.sim.step_s")
-    loading_s = _profile_value(ctx, "$.sim.loading_s")
+    loading_s = ctx.loading_s
     shown = [(phase, episode)]
     if phase == "eval":  # beside its no-control twin, the baseline episode with the same seed
         twin = ctx.one(
