@@ -384,7 +384,7 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
     below_random = [
         p["scenario"] for p in per if p["status"] == "failed" and p["dqn_beats_random"] is False
     ]
-    same_note = (
+    notes = (  # the scenarios neither passed nor failed, named apart
         f"; in {', '.join(same)} no lane change was possible (the DQN's and random's episodes "
         "are keep's, hash for hash): nothing learned to judge there"
         if same
@@ -405,7 +405,7 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
         line = (
             "FAILED: training: the DQN's AVs earn no more reward "
             + "; and no more ".join(parts)
-            + same_note
+            + notes
         )
     elif rows is None:
         status, line = "not checked", f"{NOT_CHECKED} (the catalog has no {POLICY_RELATION})"
@@ -415,13 +415,13 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
         status, line = "not checked", f"{NOT_CHECKED} in {', '.join(unchecked)}"
     elif not passed:
         status = "not checked"
-        line = "not checked: the DQN's AVs never changed lane in any scenario" + same_note
+        line = "not checked: the DQN's AVs never changed lane in any scenario" + notes
     else:
         status = "passed"
         line = (
             "the DQN's AVs earn more reward than under keep and under random in "
             + (f"all {len(per)} scenarios" if len(passed) == len(per) else ", ".join(passed))
-            + same_note
+            + notes
         )
     return {"status": status, "line": line, "scenarios": per}
 
