@@ -313,18 +313,29 @@ class EpisodeWriter:
                 path.unlink(missing_ok=True)
 
 
-def code_version() -> str:
-    """The git commit of the code that wrote the lake, or "unknown" outside a checkout."""
-    head = Path(__file__).resolve().parent.parent / ".git"
+CHECKOUT = Path(__file__).resolve().parent.parent  # the checkout this code runs from
+
+
+def code_version(root: Path = CHECKOUT) -> str:
+    """The git commit checked out at `root` (this code's checkout by default), or "unknown"
+    outside a checkout. In a linked worktree `.git` is a file naming the worktree's own git
+    folder, whose `commondir` leads to the shared refs."""
+    git = root / ".git"
     try:
-        ref = (head / "HEAD").read_text().strip()
-        if ref.startswith("ref: "):
-            ref_path = head / ref[5:]
-            if ref_path.exists():
-                return ref_path.read_text().strip()
-            packed = (head / "packed-refs").read_text().splitlines()
-            return next(line.split()[0] for line in packed if line.endswith(ref[5:]))
-        return ref
+        if git.is_file():
+            git = root / git.read_text().strip().removeprefix("gitdir:").strip()
+        common = (
+            git / (git / "commondir").read_text().strip() if (git / "commondir").exists() else git
+        )
+        ref = (git / "HEAD").read_text().strip()
+        if not ref.startswith("ref: "):
+            return ref
+        name = ref[5:]
+        for folder in (git, common):
+            if (folder / name).exists():
+                return (folder / name).read_text().strip()
+        packed = (common / "packed-refs").read_text().splitlines()
+        return next(line.split()[0] for line in packed if line.endswith(" " + name))
     except (OSError, StopIteration):
         return "unknown"
 

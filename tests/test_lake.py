@@ -192,3 +192,43 @@ def test_an_interrupted_episode_is_invisible_and_an_open_session_keeps_its_snaps
         assert con.sql("select count(*) from episodes").fetchall()[0][0] == 1
         pinned = "select version from lake_snapshot where table_name = 'episodes'"
         assert con.sql(pinned).fetchall()[0][0] == 1
+
+
+def test_code_version_reads_the_commit_in_a_checkout_a_worktree_and_packed_refs(tmp_path):
+    """The run's `code_version` is the checked-out commit, whether the code runs from the main
+    checkout (loose or packed ref), a linked worktree on a branch or a detached one."""
+    import subprocess
+
+    from lake.writer import code_version
+
+    def git(*args, cwd=tmp_path / "repo"):
+        out = subprocess.run(
+            ["git", "-c", "user.name=t", "-c", "user.email=t@t", *args],
+            cwd=cwd,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        return out.stdout.strip()
+
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    git("init", "-q", "-b", "main")
+    (repo / "f").write_text("1")
+    git("add", "f")
+    git("commit", "-q", "-m", "one")
+    first = git("rev-parse", "HEAD")
+    (repo / "f").write_text("2")
+    git("commit", "-q", "-am", "two")
+    second = git("rev-parse", "HEAD")
+    assert first != second
+    assert code_version(repo) == second
+    git("worktree", "add", "-q", "--detach", str(tmp_path / "detached"), first)
+    assert code_version(tmp_path / "detached") == first
+    git("worktree", "add", "-q", "-b", "side", str(tmp_path / "branch"), first)
+    assert code_version(tmp_path / "branch") == first
+    git("pack-refs", "--all")
+    assert not (repo / ".git" / "refs" / "heads" / "main").exists()
+    assert code_version(repo) == second
+    assert code_version(tmp_path / "branch") == first
+    assert code_version(tmp_path) == "unknown"
