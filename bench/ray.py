@@ -25,7 +25,7 @@ from collect.sweep import plan, run_sweep
 
 EPISODES = 12
 REPEATS = 3
-PROFILE = f"""name = "sweep-bench"
+PROFILE = f"""name = "sweep_bench"
 scenarios = ["d70_av75"]
 phases = ["baseline"]
 [sim]
@@ -46,7 +46,7 @@ NODE = {"node_ip_address": "127.0.0.1", "num_cpus": 1, "object_store_memory": 80
 
 def _sweep(folder: Path, make_executor) -> tuple[float, int]:
     """Wall time [s] and rows of one sweep of the work into a fresh lake under `folder`."""
-    profile = load_profile(folder / "sweep-bench.toml")
+    profile = load_profile(folder / "sweep_bench.toml")
     lake = Path(tempfile.mkdtemp(dir=folder))
     jobs = plan(profile, profile.scenarios, profile.phases)
     t0 = time.perf_counter()
@@ -69,7 +69,7 @@ def sweep_figures() -> list[dict]:
         cluster.wait_for_nodes()
         with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
             folder = Path(tmp)
-            (folder / "sweep-bench.toml").write_text(PROFILE)
+            (folder / "sweep_bench.toml").write_text(PROFILE)
             for _ in range(REPEATS):
                 wall, rows = _sweep(folder, lambda: PoolExecutor(1))
                 walls["pool_1"].append(wall)

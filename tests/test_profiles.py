@@ -183,3 +183,22 @@ def test_bad_verify_arguments_give_one_line_and_exit_2(
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], result.stderr
     assert not lake.exists()
+
+
+def test_every_profile_of_the_project_loads(tmp_path: Path) -> None:
+    """The shipped profiles, the experiments' and the one `bench.ray` writes: a profile rule
+    tightened later must not break `make bench` or an experiment unseen."""
+    from bench.ray import PROFILE
+
+    root = Path(__file__).resolve().parent.parent
+    paths = sorted((root / "collect" / "profiles").glob("*.toml"))
+    # sections 1-6 of docs/dqn-investigation.md ran `dqnexp.py` against commit afe7662: their
+    # profiles hold that code's keys (`checkpoint_every`, an `[exp]` table), not today's
+    legacy = {"base", "base30", *(f"r{i}" for i in range(1, 13))}
+    experiments = sorted((root / "docs" / "experiments").glob("*.toml"))
+    paths += [p for p in experiments if p.stem.split("_")[0] not in legacy]
+    (tmp_path / "sweep_bench.toml").write_text(PROFILE)
+    paths.append(tmp_path / "sweep_bench.toml")
+    assert len(paths) >= len(list((root / "collect" / "profiles").glob("*.toml"))) + 7
+    for path in paths:
+        assert load_profile(path).name, path
