@@ -23,14 +23,17 @@ def commit_figures(episodes: int = 30) -> list[dict[str, Any]]:
     (publishing the three files with fsync, then the commits) of a one-row-group episode."""
     n = 100 * 600  # an episode of 100 vehicles x 600 steps
     rng = np.random.default_rng(0)
-    columns = {
-        f.name: pa.array(rng.integers(0, 3, n), f.type)
-        if pa.types.is_integer(f.type)
-        else pa.array(rng.random(n), f.type)
-        if pa.types.is_floating(f.type)
-        else pa.array(["AV", "HV"] * (n // 2)).dictionary_encode().cast(f.type)
-        for f in STEPS
-    }
+
+    def column(t: pa.DataType) -> pa.Array:
+        if pa.types.is_integer(t):
+            return pa.array(rng.integers(0, 3, n), t)
+        if pa.types.is_floating(t):
+            return pa.array(rng.random(n), t)
+        if pa.types.is_boolean(t):
+            return pa.array(rng.random(n) < 0.5, t)
+        return pa.array(["AV", "HV"] * (n // 2)).dictionary_encode().cast(t)
+
+    columns = {f.name: column(f.type) for f in STEPS}
     batch = pa.RecordBatch.from_pydict(columns, schema=STEPS)
     vehicles = pa.Table.from_pylist(
         [{"episode": 0, "veh": 0, "veh_id": "v", "cls": "AV", "max_speed_mps": 1.0,
