@@ -188,7 +188,7 @@ def test_bad_verify_arguments_give_one_line_and_exit_2(
 def test_every_profile_of_the_project_loads(tmp_path: Path) -> None:
     """The shipped profiles, the experiments' and the one `bench.ray` writes: a profile rule
     tightened later must not break `make bench` or an experiment unseen."""
-    from bench.ray import PROFILE
+    from bench.ray import LONG_PROFILE, PROFILE
 
     root = Path(__file__).resolve().parent.parent
     paths = sorted((root / "collect" / "profiles").glob("*.toml"))
@@ -197,8 +197,9 @@ def test_every_profile_of_the_project_loads(tmp_path: Path) -> None:
     legacy = {"base", "base30", *(f"r{i}" for i in range(1, 13))}
     experiments = sorted((root / "docs" / "experiments").glob("*.toml"))
     paths += [p for p in experiments if p.stem.split("_")[0] not in legacy]
-    (tmp_path / "sweep_bench.toml").write_text(PROFILE)
-    paths.append(tmp_path / "sweep_bench.toml")
+    for name, text in (("sweep_bench", PROFILE), ("sweep_bench_long", LONG_PROFILE)):
+        (tmp_path / f"{name}.toml").write_text(text)
+        paths.append(tmp_path / f"{name}.toml")
     assert len(paths) >= len(list((root / "collect" / "profiles").glob("*.toml"))) + 7
     for path in paths:
         assert load_profile(path).name, path
