@@ -37,7 +37,7 @@ import duckdb
 from bench.record import figure, print_figures, record_figures
 from lake.catalog import view_sql
 from lake.schema import lake_root
-from queries.install import DEFAULTS, install, materialise
+from queries.install import DEFAULTS, create, install
 from queries.relations import RELATIONS
 
 # the paper's measurements; the building blocks they read (platoon links, dispersion) are paid
@@ -97,12 +97,12 @@ def _breakdown(
     figures, read = [], 0
     for name in DEFAULTS:
         c0 = time.process_time()
-        materialise(con, f"{name}_defaults")
+        create(con, f"{name}_defaults")
         cpu_s = time.process_time() - c0
         figures.append(
             figure(f"metrics_materialise_{name}_cpu_vs_scan", cpu_s, "s", scan_cpu_s, "-")
         )
-        read += _rows_read(con, lambda n=name: materialise(con, f"{n}_defaults"), tmp / "p.json")
+        read += _rows_read(con, lambda n=name: create(con, f"{n}_defaults"), tmp / "p.json")
     for name in SUITE:
         sql = f"select * from {name}()"
         read += _rows_read(con, lambda q=sql: con.sql(q).to_arrow_table(), tmp / "p.json")

@@ -21,10 +21,10 @@ from pathlib import Path
 import duckdb
 
 from lake.catalog import view_sql
-from queries.install import DEFAULTS, MANIFEST, SQL_DIR, install, sql_files
+from queries.install import MANIFEST, SQL_DIR, install, sql_files
 from queries.relations import catalog_relations
 
-# the folders of queries/sql/ in the manifest's order, then the tables materialised by install
+# the folders of queries/sql/, in the order the dictionary lists them
 GROUPS = ("staging", "metrics", "game", "tests", "materialised")
 
 
@@ -38,11 +38,11 @@ class Parameter:
 class Relation:
     name: str
     kind: str  # "macro", "view" or "table"
-    group: str  # the folder of its .sql file (GROUPS gives the order), or "materialised"
+    group: str  # the folder of its .sql file (GROUPS gives the order)
     parameters: tuple[Parameter, ...]
     columns: tuple[tuple[str, str], ...]  # (name, DuckDB type) in output order
     about: str
-    source: str | None  # its file, relative to the repository root
+    source: str  # its file, relative to the repository root
 
     @property
     def signature(self) -> str:
@@ -113,16 +113,8 @@ def _signatures(con: duckdb.DuckDBPyConnection, tmp: Path) -> dict[str, tuple[Pa
     return found
 
 
-def _about(path: Path | None, name: str) -> str:
+def _about(path: Path, name: str) -> str:
     """The first paragraph of a relation file's header comment, without its `name:` lead."""
-    if path is None:
-        for relation, source in DEFAULTS.items():
-            if name == f"{relation}_defaults":
-                return (
-                    f"`{source}()` at its default parameters, baseline and eval rows, computed "
-                    f"once when the catalog is built (queries/install.py); `{relation}` reads it."
-                )
-        return "a table computed when the catalog is built (queries/install.py)."
     lines = []
     for line in path.read_text().splitlines():
         if not line.startswith("--"):
@@ -154,7 +146,7 @@ def describe(
     out = []
     for name in names:
         kind, listed = catalog[name]
-        path = files.get(name)
+        path = files[name]
         params = signatures.get(name, ())
         if kind == "macro" and listed != [p.name for p in params]:
             raise ValueError(f"{name}: its exported signature is not what duckdb_functions lists")
@@ -162,11 +154,11 @@ def describe(
             Relation(
                 name=name,
                 kind=kind,
-                group=path.parent.name if path is not None else "materialised",
+                group=path.parent.name,
                 parameters=params,
                 columns=_columns(con, name, kind, params),
                 about=_about(path, name),
-                source=str(path.relative_to(root)) if path is not None else None,
+                source=str(path.relative_to(root)),
             )
         )
     groups = list(GROUPS) + sorted({r.group for r in out} - set(GROUPS))  # a new folder: last

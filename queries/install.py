@@ -2,18 +2,15 @@
 
 `MANIFEST` lists every relation in dependency order, as dbt's `ref()` graph would run it: a
 relation comes after those it reads (DuckDB binds a macro's body when it is created). Each name
-is one `.sql` file under `queries/sql/` (`staging/`, `metrics/`, `game/`, `tests/`) defining that
-relation and nothing else, or one of the tables materialised here:
+is one `.sql` file under `queries/sql/` defining that relation and nothing else: `staging/`
+(what every metric reads), `metrics/`, `game/` (what the bargaining-game benchmark reads),
+`tests/` (data tests) and `materialised/`, the tables computed when the catalog is built:
 
-- `units`: the unit factors of `queries.units`, bound into the `unit_factors` macro.
-- `<name>_defaults` for each name of `DEFAULTS`: the relation at its default parameters, for
-  every phase but train (the paper's analyses read baseline, eval and the comparators), from the
-  relation `DEFAULTS` names (`<name>_from_steps()` or `<name>_from_stats()`), computed once when
-  the catalog is built. The
-  catalog is a snapshot of committed episodes, so the table cannot go stale; the train rows
-  (about 99 % of a paper-scale lake, too many to compute at every build) and other parameters
-  are computed from steps by `<name>`, which reads the table at the defaults and its source
-  relation otherwise (each `<name>.sql` says how).
+- `units`: the unit factors of `queries.units`, bound into the `unit_factors` macro (`BOUND`);
+- `<name>_defaults` for each name of `DEFAULTS`: the relation `<name>` at its default parameters
+  for every phase but train, from its source relation (`<name>_from_steps()` or
+  `<name>_from_stats()`, named in the file); `<name>` reads the table at the defaults and its
+  source otherwise (each `<name>.sql` says how).
 """
 
 from __future__ import annotations
@@ -26,15 +23,8 @@ from queries.units import SQL_FACTORS
 
 SQL_DIR = Path(__file__).resolve().parent / "sql"
 
-# The relations at their default parameters for every phase but train, and the relation each is
-# computed from, one pass over steps each: `step_stats` (every per-step value, one row per step;
-# `step_counts`, `platoon_links`, `hellinger` and `policy_check` select from it) and `edie_cells`;
-# and `lane_change_freq`, from `step_stats()` (i.e. its table at the defaults) and the vehicles.
-DEFAULTS = {
-    "step_stats": "step_stats_from_steps",
-    "lane_change_freq": "lane_change_freq_from_stats",
-    "edie_cells": "edie_cells_from_steps",
-}
+# the values bound into a file's `$name` parameters when it runs
+BOUND = {"units": SQL_FACTORS}
 
 MANIFEST = (
     # staging: what every metric reads
@@ -90,6 +80,12 @@ MANIFEST = (
     "test_twins_share_seed",
 )
 
+# The relations whose default-parameter table `<name>_defaults` is built with the catalog, one
+# pass over steps each at most: `step_stats` (every per-step value, one row per step;
+# `step_counts`, `platoon_links`, `hellinger` and `policy_check` select from it) and `edie_cells`;
+# and `lane_change_freq`, from `step_stats()` (i.e. its table at the defaults) and the vehicles.
+DEFAULTS = tuple(n.removesuffix("_defaults") for n in MANIFEST if n.endswith("_defaults"))
+
 
 def sql_files() -> dict[str, Path]:
     """Every relation file under `queries/sql/`, by relation name (its file name)."""
@@ -101,18 +97,10 @@ def sql_files() -> dict[str, Path]:
     return files
 
 
-def materialise(con: duckdb.DuckDBPyConnection, name: str) -> None:
-    """Create the table `name`: `units`, or one of the `<relation>_defaults` of `DEFAULTS`."""
-    if name == "units":
-        args = ", ".join(f"{p} := ${p}" for p in SQL_FACTORS)
-        con.execute(
-            f"create or replace table units as select * from unit_factors({args})", SQL_FACTORS
-        )
-        return
-    source = DEFAULTS[name.removesuffix("_defaults")]
-    con.execute(
-        f"create or replace table {name} as select * from {source}() where phase != 'train'"
-    )
+def create(con: duckdb.DuckDBPyConnection, name: str) -> None:
+    """Run the `.sql` file of the relation `name` in `con` (one that `install` ran), with its
+    `BOUND` values: rebuild one table of `materialised/`."""
+    con.execute(sql_files()[name].read_text(), BOUND.get(name))
 
 
 def install(con: duckdb.DuckDBPyConnection) -> None:
@@ -121,9 +109,5 @@ def install(con: duckdb.DuckDBPyConnection) -> None:
     unlisted = sorted(set(files) - set(MANIFEST))
     if unlisted:
         raise ValueError(f"queries/sql: {', '.join(unlisted)} not in queries.install.MANIFEST")
-    tables = {"units"} | {f"{name}_defaults" for name in DEFAULTS}
     for name in MANIFEST:
-        if name in tables:
-            materialise(con, name)
-        else:
-            con.execute(files[name].read_text())
+        con.execute(files[name].read_text(), BOUND.get(name))

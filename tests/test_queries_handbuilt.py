@@ -19,7 +19,7 @@ from lake.catalog import build_catalog, connect, view_sql
 from lake.layout import DataFile, new_token
 from lake.schema import CLASSES, STEPS, VEHICLES
 from lake.writer import EpisodeWriter, episode_files, file_sha256, write_run
-from queries.install import DEFAULTS, MANIFEST, install, materialise, sql_files
+from queries.install import BOUND, DEFAULTS, MANIFEST, install, sql_files
 from queries.relations import catalog_relations, fetch
 from queries.significance import lane_change_significance
 
@@ -129,11 +129,10 @@ def rows_of(con: duckdb.DuckDBPyConnection, sql: str, params: dict | None = None
 
 
 def test_every_sql_file_defines_one_relation_named_as_the_file(tmp_path: Path) -> None:
-    """Installed in the manifest's order, each `.sql` file (and each table `install` builds)
-    adds exactly one relation to the catalog, the one of its name, and redefines none."""
+    """Installed in the manifest's order, each `.sql` file adds exactly one relation to the
+    catalog, the one of its name, and redefines none; the manifest names every file once."""
     files = sql_files()
-    tables = {"units"} | {f"{name}_defaults" for name in DEFAULTS}
-    assert set(MANIFEST) == set(files) | tables and not set(files) & tables
+    assert set(MANIFEST) == set(files)
     assert len(MANIFEST) == len(set(MANIFEST))
     with duckdb.connect() as con:
         for statement in view_sql(tmp_path / "no-lake"):  # the lake's own views, no rows
@@ -144,10 +143,7 @@ def test_every_sql_file_defines_one_relation_named_as_the_file(tmp_path: Path) -
         before = set(catalog_relations(con))
         assert first in before
         for name in rest:
-            if name in tables:
-                materialise(con, name)
-            else:
-                con.execute(files[name].read_text())
+            con.execute(files[name].read_text(), BOUND.get(name))
             after = set(catalog_relations(con))
             assert after - before == {name}, name
             before = after
@@ -793,19 +789,21 @@ def test_spatial_org_gain_against_the_baseline_twin(hand: HandLake) -> None:
 # ---------------------------------------------------------------------------------------------
 # the tables computed when the catalog is built
 
-# relation (as called) -> (its table of baseline and eval rows, sort keys); the table is computed
-# from the relation install.DEFAULTS names
+# relation (as called) -> (its table of baseline and eval rows, sort keys, the relation the
+# table's file computes it from)
 MATERIALISED = {
-    "step_stats()": ("step_stats", "t"),
-    "edie_cells()": ("edie_cells", "section, t0_s, cls"),
-    "lane_change_freq()": ("lane_change_freq", "veh"),
+    "step_stats()": ("step_stats", "t", "step_stats_from_steps"),
+    "edie_cells()": ("edie_cells", "section, t0_s, cls", "edie_cells_from_steps"),
+    "lane_change_freq()": ("lane_change_freq", "veh", "lane_change_freq_from_stats"),
 }
 # the relations that select from step_stats() and so read its table at the defaults
 FROM_STEP_STATS = ["step_counts", "hellinger()", "platoon_links()"]
 
 
 def test_every_default_table_is_tested() -> None:
-    assert sorted(name for name, _ in MATERIALISED.values()) == sorted(DEFAULTS)
+    assert sorted(name for name, *_ in MATERIALISED.values()) == sorted(DEFAULTS)
+    for name, _, source in MATERIALISED.values():
+        assert f"from {source}()" in sql_files()[f"{name}_defaults"].read_text(), name
 
 
 PHASES = ("baseline", "train", "eval")
@@ -823,7 +821,7 @@ def _three_phases(hand: HandLake) -> None:
 def test_tables_hold_no_train_rows_and_train_rows_are_computed_from_steps(hand: HandLake) -> None:
     _three_phases(hand)
     with hand.connect() as con:
-        for relation, (name, order) in MATERIALISED.items():
+        for relation, (name, order, source) in MATERIALISED.items():
             table = f"{name}_defaults"
             phases = rows_of(con, f"select distinct phase from {table} order by phase")
             assert [r["phase"] for r in phases] == ["baseline", "eval"], table
@@ -832,7 +830,6 @@ def test_tables_hold_no_train_rows_and_train_rows_are_computed_from_steps(hand: 
             # the table against its computation, and the relation's train rows against theirs; the
             # eval rows of a relation derived from step_stats read its table, whose rows are checked
             # against step_stats_from_steps here too
-            source = DEFAULTS[name]
             for phase, got_from in (("train", relation), ("eval", table)):
                 got = rows_of(
                     con,

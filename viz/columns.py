@@ -150,7 +150,7 @@ def _prose(text: str) -> str:
 
 
 def _relation(r: Relation) -> str:
-    where = f" ([`{r.source}`](../{r.source}))" if r.source else ""
+    where = f" ([`{r.source}`](../{r.source}))"
     lines = [f"#### `{r.signature}`\n", f"{r.kind}{where}: {_prose(r.about)}\n"]
     lines += ["| column | type (DuckDB) |", "| --- | --- |"]
     lines += [f"| `{name}` | {_cell(kind)} |" for name, kind in r.columns]
