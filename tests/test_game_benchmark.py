@@ -145,6 +145,28 @@ def test_density_grid_rounds_half_up_and_averages() -> None:
     assert len(g) == 3
 
 
+def test_density_grid_means_do_not_depend_on_the_order_of_the_cells() -> None:
+    """Speeds whose float sum depends on the order (1e16 + 1 - 1e16 is 0 or 1) give one mean in
+    every order of the rows, across many rows so that polars splits them over its threads."""
+    rng = np.random.default_rng(7)
+    speeds = np.concatenate([[1e16, -1e16], rng.uniform(0.0, 30.0, 20_000)])
+    cells = pl.DataFrame(
+        {
+            "phase": "eval",
+            "rho_hv_vpm": 10.0,
+            "rho_av_vpm": 5.0,
+            "u_hv_mps": speeds,
+            "u_av_mps": speeds,
+            "u_mps": speeds,
+        }
+    )
+    want = density_grid(cells, "eval")
+    assert want["n_cells"].to_list() == [len(speeds)]
+    for _ in range(5):
+        shuffled = cells.sample(fraction=1.0, shuffle=True, seed=int(rng.integers(1 << 31)))
+        assert density_grid(shuffled, "eval").equals(want)
+
+
 def test_first_and_second_order_tables_on_a_simulation_that_is_the_model() -> None:
     """DRL data planted at the model's 2-pipe speeds, baseline data at its 1-pipe speed."""
     lam = 0.6

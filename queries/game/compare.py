@@ -12,7 +12,7 @@ import polars as pl
 import polars.selectors as cs
 from scipy import stats
 
-from queries.game.fit import round_half_up
+from queries.game.fit import exact_mean, round_half_up
 from queries.game.model import Game
 from queries.units import VPM_MPS_TO_VPH
 
@@ -299,7 +299,7 @@ def idm_check(points: pl.DataFrame) -> pl.DataFrame:
     err = pl.col("u_mps") - pl.col("model_u_mps")
     return (
         points.group_by("cls")
-        .agg(cells=pl.len(), mean_error_mps=err.mean(), mae_mps=err.abs().mean())
+        .agg(cells=pl.len(), mean_error_mps=exact_mean(err), mae_mps=exact_mean(err.abs()))
         .sort("cls", descending=True)
     )
 
@@ -318,11 +318,11 @@ def idm_check_by_density(points: pl.DataFrame) -> pl.DataFrame:
         .agg(
             cells=pl.len(),
             episodes=pl.col("episode").n_unique(),
-            rho_vpm=pl.col("rho_vpm").mean(),
-            u_mps=pl.col("u_mps").mean(),
-            model_u_mps=pl.col("model_u_mps").mean(),
-            mean_error_mps=err.mean(),
-            mae_mps=err.abs().mean(),
+            rho_vpm=exact_mean("rho_vpm"),
+            u_mps=exact_mean("u_mps"),
+            model_u_mps=exact_mean("model_u_mps"),
+            mean_error_mps=exact_mean(err),
+            mae_mps=exact_mean(err.abs()),
         )
         .sort(["cls", "density_vpm", "scenario"], descending=[True, False, False])
     )

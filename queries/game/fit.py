@@ -20,6 +20,14 @@ def round_half_up(col: str) -> pl.Expr:
     return (pl.col(col) + 0.5).floor().cast(pl.Int64)
 
 
+def exact_mean(values: str | pl.Expr) -> pl.Expr:
+    """The mean of a group's non-null `values` (a column or an expression), whatever their
+    order: polars' grouped mean sums in the order its threads deliver the rows, so its last
+    digits vary from run to run; the sorted values' sum does not."""
+    expr = pl.col(values) if isinstance(values, str) else values
+    return expr.drop_nulls().sort().mean()
+
+
 def density_grid(cells: pl.DataFrame, phase: str) -> pl.DataFrame:
     """Mean class and all-vehicle speeds per rounded class-density pair (ρ1 = HV, ρ2 = AV)."""
     return (
@@ -28,9 +36,9 @@ def density_grid(cells: pl.DataFrame, phase: str) -> pl.DataFrame:
         .group_by("rho_hv", "rho_av")
         .agg(
             n_cells=pl.len(),
-            u_hv_mps=pl.col("u_hv_mps").mean(),
-            u_av_mps=pl.col("u_av_mps").mean(),
-            u_mps=pl.col("u_mps").mean(),
+            u_hv_mps=exact_mean("u_hv_mps"),
+            u_av_mps=exact_mean("u_av_mps"),
+            u_mps=exact_mean("u_mps"),
         )
         .sort("rho_hv", "rho_av")
     )

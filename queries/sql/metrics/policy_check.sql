@@ -40,9 +40,11 @@ per_phase as (
         phase,
         scenario,
         count(*) as n_episodes,
-        avg(av_reward) as av_reward,
-        sum(av_speed_sum) / nullif(sum(av_steps), 0) as av_speed_mps,
-        sum(hv_speed_sum) / nullif(sum(hv_steps), 0) as hv_speed_mps
+        -- float sums over rows whose order follows DuckDB's threads, as ordered lists: the
+        -- same digits at every run
+        list_avg(list(av_reward order by episode)) as av_reward,
+        list_sum(list(av_speed_sum order by episode)) / nullif(sum(av_steps), 0) as av_speed_mps,
+        list_sum(list(hv_speed_sum order by episode)) / nullif(sum(hv_steps), 0) as hv_speed_mps
     from per_episode
     group by run, phase, scenario
 ),
@@ -53,7 +55,8 @@ paired as (
         d.run,
         d.scenario,
         c.phase as comparator,
-        stddev_samp(d.av_reward - c.av_reward) / sqrt(count(*)) as diff_se
+        list_stddev_samp(list(d.av_reward - c.av_reward order by d.episode)) / sqrt(count(*))
+            as diff_se
     from per_episode as d
     inner join per_episode as c
         on

@@ -37,6 +37,7 @@ paired as (
         d.run,
         d.scenario,
         d.episode,
+        d.veh,
         d.lane_changes > 0 as moved,
         d.lane_changes,
         d.speed_mps - c.speed_mps as speed_diff_mps,
@@ -70,8 +71,11 @@ final as (
         count(*) as vehicle_episodes,
         count(*) / any_value(e.n_episodes) as avs_per_episode,
         avg(p.lane_changes) as lane_changes_per_av,
-        avg(p.speed_diff_mps) as speed_diff_mps,
-        sum(p.reward_diff) / any_value(e.n_episodes) as reward_diff_per_episode
+        -- the pairs come in the join's order, which follows DuckDB's threads: ordered lists give
+        -- the same digits at every run
+        list_avg(list(p.speed_diff_mps order by p.episode, p.veh)) as speed_diff_mps,
+        list_sum(list(p.reward_diff order by p.episode, p.veh)) / any_value(e.n_episodes)
+            as reward_diff_per_episode
     from paired as p
     inner join paired_episodes as e on p.run = e.run and p.scenario = e.scenario
     group by p.run, p.scenario, p.moved
