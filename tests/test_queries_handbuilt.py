@@ -947,3 +947,26 @@ def test_fetch_binds_parameters_and_rejects_unknown_names(hand: HandLake) -> Non
         with pytest.raises(ValueError, match="not a relation"):
             fetch(con, "steps", h_s=1.0)  # a view takes no parameters
         assert fetch(con, "runs", run=RUN).column("run").to_pylist() == [RUN]
+
+
+def test_lane_changers_are_listed_in_ascending_order(hand: HandLake) -> None:
+    """Each step's lane changers over all lanes, ascending, whichever lane and row order they
+    come in (so that `step_stats_defaults` is the same table at every build)."""
+    states = [
+        veh(9, "AV", 0, 10.0, 10.0, lane_change=1),
+        veh(1, "HV", 0, 400.0, 10.0, lane_change=-1),
+        veh(7, "HV", 2, 100.0, 10.0, lane_change=1),
+        veh(3, "AV", 2, 600.0, 10.0, lane_change=-1),
+        veh(6, "HV", 1, 200.0, 10.0, lane_change=1),
+        veh(5, "AV", 1, 700.0, 10.0),
+    ]
+    hand.episode("eval", "s", 0, {1.0: states, 2.0: states}, seed=1)
+    hand.episode("train", "s", 0, {1.0: states, 2.0: states}, seed=1)
+    with hand.connect() as con:
+        for phase in ("eval", "train"):  # the table, and the train rows computed from steps
+            rows = rows_of(
+                con,
+                "select t, lane_changers from step_stats() where phase = $phase order by t",
+                {"phase": phase},
+            )
+            assert [r["lane_changers"] for r in rows] == [[1, 3, 6, 7, 9]] * 2, phase

@@ -23,7 +23,7 @@
 --   itself): with a lane's linked AVs and the leaders of its links as bit strings over the
 --   vehicle numbers (0 to 1023: an episode of more vehicles stops with an error), its heads are the leaders less the linked, its members the links
 --   plus the heads, and its platoons the heads, or one closed ring where links leave no head;
--- - `lane_changers`: the vehicles whose lane change completed this step.
+-- - `lane_changers`: the vehicles whose lane change completed this step, in ascending order.
 create or replace macro step_stats_from_steps(
     h_s := 1.0,
     d0_m := 1.0,
@@ -162,7 +162,8 @@ step_sums as (
         -- a lane whose links leave no head is one closed ring
         cast(sum(case when n_links > 0 and n_heads = 0 then 1 else n_heads end) as bigint)
             as n_platoons,
-        flatten(list(lane_changers)) as lane_changers
+        -- sorted: the lanes come in the order the threads deliver them
+        list_sort(flatten(list(lane_changers))) as lane_changers
     from lane_overlaps
     group by all
 ),
