@@ -14,6 +14,10 @@ is one scan of the same steps columns through the same `steps` view. Scan and su
 steadier measure on a machine that other jobs share: wall time there measures the load as much as
 the queries.
 
+`metrics_one_groupby_cpu_vs_scan` is a reference for the suite's floor: one group by of steps
+into `step_stats`'s groups (step and lane) with eight plain sums and a count, in CPU time against
+the scan's; a suite that reads steps once pays at least that.
+
 Two breakdowns follow, measured once after the repeats on the last catalog: each default table
 materialised again on its own (`metrics_materialise_<name>_cpu_vs_scan`, the same statement as
 `install`'s), and `metrics_steps_reads`: the rows every scan of the suite reads (the default
@@ -58,6 +62,13 @@ SCAN_COLUMNS = (
 )
 SCAN_SQL = "select " + ", ".join(f"max({c})" for c in SCAN_COLUMNS) + " from steps"
 MIN_ROWS = 10_000_000  # the lake size the benchmark is meant for
+# what any one-pass suite pays at the least: steps grouped by step and lane (the groups of
+# `step_stats`'s pass) with nothing but plain sums of the speeds, spacings and rewards it reads
+ONE_GROUPBY_SQL = (
+    "select count(*), sum(speed_mps), sum(speed_mps * speed_mps), sum(gap_m), "
+    "sum(gap_m * gap_m), sum(reward), sum(pos_m), sum(leader), sum(lane_change) "
+    "from steps group by run, phase, scenario, episode, t, lane"
+)
 
 
 def _timed(con: duckdb.DuckDBPyConnection, sql: str) -> tuple[float, float]:
@@ -113,7 +124,7 @@ def _breakdown(
 def bench_metrics(lake: Path, repeats: int = 3) -> list[dict[str, Any]]:
     """Figures: `metrics_vs_scan` (suite time against scan time), its parts, the same in CPU
     time, lake size."""
-    scans, suites, builds = [], [], []
+    scans, suites, builds, groupbys = [], [], [], []
     per_relation: dict[str, list[tuple[float, float]]] = {name: [] for name in SUITE}
     with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
         for repeat in range(repeats):
@@ -123,6 +134,7 @@ def bench_metrics(lake: Path, repeats: int = 3) -> list[dict[str, Any]]:
                     (rows,) = con.sql("select count(*) from steps").fetchall()[0]
                     _timed(con, SCAN_SQL)
                 scans.append(_timed(con, SCAN_SQL))
+                groupbys.append(_timed(con, ONE_GROUPBY_SQL))
                 for name in SUITE:
                     per_relation[name].append(_timed(con, f"select * from {name}()"))
                 if repeat == repeats - 1:
@@ -143,6 +155,9 @@ def bench_metrics(lake: Path, repeats: int = 3) -> list[dict[str, Any]]:
 
     figures = [figure("metrics_vs_scan", median(suites), "s", scan_s, "<= 3")]
     figures.append(figure("metrics_cpu_vs_scan", median(suites, 1), "s", scan_cpu_s, "<= 3"))
+    figures.append(
+        figure("metrics_one_groupby_cpu_vs_scan", median(groupbys, 1), "s", scan_cpu_s, "-")
+    )
     figures.append(figure("metrics_materialise_vs_scan", median(builds), "s", scan_s, "-"))
     figures.append(
         figure("metrics_materialise_cpu_vs_scan", median(builds, 1), "s", scan_cpu_s, "-")

@@ -18,3 +18,7 @@ def test_bench_metrics_cpu_figures(smoke_lake: Path) -> None:
     build = by_name["metrics_materialise_cpu_vs_scan"]
     assert cpu["value"] >= build["value"] > 0
     assert build["reference"] == cpu["reference"]
+    # the floor's reference: one group by into step_stats's groups, in CPU time against the scan
+    floor = by_name["metrics_one_groupby_cpu_vs_scan"]
+    assert floor["value"] > 0 and floor["reference"] == cpu["reference"]
+    assert floor["ratio"] == pytest.approx(floor["value"] / floor["reference"])
