@@ -97,10 +97,10 @@ def sql_files() -> dict[str, Path]:
     return files
 
 
-def create(con: duckdb.DuckDBPyConnection, name: str) -> None:
-    """Run the `.sql` file of the relation `name` in `con` (one that `install` ran), with its
-    `BOUND` values: rebuild one table of `materialised/`."""
-    con.execute(sql_files()[name].read_text(), BOUND.get(name))
+def create(con: duckdb.DuckDBPyConnection, name: str, files: dict[str, Path] | None = None) -> None:
+    """Run the `.sql` file of the relation `name` (of `files`, default: `sql_files()`) in `con`
+    with its `BOUND` values; e.g. rebuild one table of `materialised/` in a built catalog."""
+    con.execute((files or sql_files())[name].read_text(), BOUND.get(name))
 
 
 def install(con: duckdb.DuckDBPyConnection) -> None:
@@ -110,4 +110,4 @@ def install(con: duckdb.DuckDBPyConnection) -> None:
     if unlisted:
         raise ValueError(f"queries/sql: {', '.join(unlisted)} not in queries.install.MANIFEST")
     for name in MANIFEST:
-        con.execute(files[name].read_text(), BOUND.get(name))
+        create(con, name, files)
