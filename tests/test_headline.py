@@ -244,6 +244,25 @@ def test_the_episode_level_regression_has_one_point_per_episode() -> None:
     assert episode_regression(points.head(4)) is None  # two episodes: no regression
 
 
+def test_the_episode_level_regression_does_not_depend_on_the_order_of_the_cells() -> None:
+    """The same cells in any row order give the same digits (many cells per episode, so that
+    polars splits an episode's rows over its threads)."""
+    rng = np.random.default_rng(3)
+    n = 60_000
+    points = pl.DataFrame(
+        {
+            "scenario": rng.choice(["a", "b"], n),
+            "episode": rng.integers(0, 5, n),
+            "gain": rng.normal(0.0, 1.0, n) * 10.0 ** rng.integers(-8, 8, n),
+            "surplus_pct": rng.normal(3.0, 1.0, n) * 10.0 ** rng.integers(-8, 8, n),
+        }
+    )
+    want = episode_regression(points)
+    assert want is not None and want.n == 10
+    for seed in range(4):
+        assert episode_regression(points.sample(fraction=1.0, shuffle=True, seed=seed)) == want
+
+
 def test_the_report_says_a_failed_training_in_red(tmp_path: Path) -> None:
     from viz.report import FAILED_STYLE, headline_html
     from viz.report.context import Context

@@ -41,6 +41,7 @@ from queries.game.fit import (
     DEFAULT_WEIGHTS,
     LambdaFit,
     density_grid,
+    exact_mean,
     fit_lambda_on_grid,
     round_half_up,
 )
@@ -302,22 +303,13 @@ def episode_regression(surplus: pl.DataFrame) -> Regression | None:
     (episodes are independent runs; their cells and steps are not)."""
     if surplus.is_empty():
         return None
-    # the episode means as correctly rounded sums (math.fsum), which no row order changes, and
-    # the episodes in key order: the same cells give the same digits however they arrive
-    points: dict[tuple[str, int], tuple[list[float], list[float]]] = {}
-    for scenario, episode, gain, pct in surplus.select(
-        "scenario", "episode", "gain", "surplus_pct"
-    ).iter_rows():
-        gains, pcts = points.setdefault((scenario, episode), ([], []))
-        gains += [gain] if gain is not None else []  # nulls skipped, as a mean skips them
-        pcts += [pct] if pct is not None else []
-    per = [points[k] for k in sorted(points)]
-
-    def mean(xs: list[float]) -> float:
-        return math.fsum(xs) / len(xs) if xs else math.nan
-
+    per = (  # the episode means whatever order the cells come in, the episodes in key order
+        surplus.group_by("scenario", "episode")
+        .agg(gain=exact_mean("gain"), surplus_pct=exact_mean("surplus_pct"))
+        .sort("scenario", "episode")
+    )
     try:
-        return regress([mean(g) for g, _ in per], [mean(p) for _, p in per])
+        return regress(per["gain"].to_numpy(), per["surplus_pct"].to_numpy())
     except ValueError:
         return None
 
