@@ -48,7 +48,8 @@ def _profile_value(ctx: Context, path: str) -> float:
 def _binned(ctx: Context, relation: str, columns: tuple[str, ...]) -> pl.DataFrame:
     """Per scenario with eval episodes (not, e.g., a run's single-class rings), phase and `BIN_S`
     bin: the mean of `columns` over the phase's episodes."""
-    means = ", ".join(f"avg({c}) as {c}" for c in columns)
+    # means of ordered lists: the rows come in the order DuckDB's threads deliver them
+    means = ", ".join(f"list_avg(list({c} order by episode, t)) as {c}" for c in columns)
     return ctx.frame(
         f"select scenario, phase, floor(t / ?) * ? as t, {means}, "
         "count(distinct episode) as episodes "

@@ -162,7 +162,8 @@ def spatial_organisation_gain(ctx: Context) -> Figure | Missing:
     if missing:
         return missing
     per_scenario = ctx.frame(
-        "select scenario, t, avg(gain) as gain, count(*) as episodes from spatial_org_gain() "
+        "select scenario, t, list_avg(list(gain order by episode)) as gain, count(*) as episodes "
+        "from spatial_org_gain() "
         "where run = ? and t >= ? group by all order by all",
         [ctx.run, ctx.loading_s],
     )

@@ -16,7 +16,8 @@ final as (
         count(distinct episode) as n_episodes,
         count(*) as n_vehicles,
         avg(lane_changes) as mean,
-        stddev_samp(lane_changes) as std,
+        -- an ordered list: the rows come in the order DuckDB's threads deliver them
+        list_stddev_samp(list(lane_changes order by episode, veh)) as std,
         min(lane_changes) as min,
         quantile_cont(lane_changes, 0.25) as q25,
         quantile_cont(lane_changes, 0.5) as median,

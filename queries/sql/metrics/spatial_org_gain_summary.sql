@@ -16,7 +16,8 @@ with per_scenario as (
         g.phase,
         g.scenario,
         g.t,
-        avg(g.gain) as gain,
+        -- float means as ordered lists: the rows come in the order DuckDB's threads deliver them
+        list_avg(list(g.gain order by g.episode)) as gain,
         count(*) as n_episodes
     from spatial_org_gain(
         a1 := a1, a2 := a2, h_s := h_s, d0_m := d0_m, net_of_min_gap := net_of_min_gap, cells := cells
@@ -33,8 +34,8 @@ final as (
         t,
         count(*) as n_scenarios,
         sum(n_episodes) as n_episodes,
-        avg(gain) as gain_mean,
-        stddev_samp(gain) as gain_std
+        list_avg(list(gain order by scenario)) as gain_mean,
+        list_stddev_samp(list(gain order by scenario)) as gain_std
     from per_scenario
     group by all
 )
