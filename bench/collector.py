@@ -59,7 +59,7 @@ def _routes_xml(profile: Profile, seed: int) -> str:
 
 def sumo_run(profile: Profile, seed: int, folder: Path, fcd: bool) -> tuple[float, Path | None]:
     """(wall seconds, FCD file or None) of the sumo binary running the episode on its own."""
-    net, _ = write_network(profile.ring, profile.vehicles, folder)
+    net, _ = write_network(profile.ring, profile.vehicles, profile.control, folder)
     routes = folder / "bench.rou.xml"
     routes.write_text(_routes_xml(profile, seed))
     out = folder / "fcd.parquet"

@@ -100,3 +100,12 @@ def final_checkpoint(
         )
     load_checkpoint(lake, run, scenario, episodes, learner, fleet)
     return saved[-1][1].relative_to(lake).as_posix()
+
+
+def load_named_checkpoint(lake: Path, name: str, learner: Learner) -> None:
+    """Load the checkpoint at `name` (relative to the lake, as an evaluation record names it)
+    into `learner`."""
+    path = Path(lake) / name
+    if not path.exists():
+        raise CheckpointError(f"checkpoint {name}: missing from the lake")
+    learner.load_state_dict(torch.load(path, weights_only=False))

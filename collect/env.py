@@ -1,30 +1,34 @@
-"""The ring for your own agents: a PettingZoo `ParallelEnv` and a Gymnasium single-agent wrapper.
+"""The ring as an environment: the one object through which every policy drives the AVs.
 
-Both are thin wrappers over the built-in loop of an episode's steps (`collect.train.EpisodeSteps`
-over `collect.sim.RingSim`: the loop of training, evaluation and re-simulation, suspended at each
-control step until the agents' actions come), with the built-in agents' observations, action
-masks and rewards (`collect.dqn.observe`): one agent per AV,
-`av_0`, `av_1`, ... in the order of the AVs' vehicle indices (the AV count is fixed by the
-scenario, so `possible_agents` is known before `reset`).
+`RingEnv`'s array API (`reset_arrays`, `step_arrays`) is what the built-in DQN's loop
+(`collect.train`) drives, and what the PettingZoo `ParallelEnv` (the dict API of the same
+class) and the Gymnasium single-agent wrapper `RingGymEnv` wrap for outside agents; so an
+outside agent sees, by construction, what the built-in DQN sees. One agent per AV, `av_0`,
+`av_1`, ... in the order of the AVs' vehicle indices (the AV count is fixed by the scenario,
+so `possible_agents` is known before `reset`). The decision problem is the profile's
+`[control]` section: observations and rewards (`collect.mdp`), the possible actions and how
+SUMO carries a request out (`collect.sim`).
 
-Timing, as in `collect.train`:
+Timing:
 - `reset(seed)` starts SUMO, runs the loading period (no actions: the AVs drive with SUMO's own
   lane changing) and returns the observations of the first control step (t = `sim.loading_s`);
-  every agent is present from then on, none leaves early;
+  every agent is present from then on, none leaves early. In a `baseline` episode (no control)
+  `reset` runs the whole episode and returns it truncated, with no observations;
 - `step(actions)` requests each AV's lane change (0 keep, 1 left, 2 right), advances one step and
   returns the new observations and each AV's reward for the step (`w_speed`·speed -
   `w_lane_change` if its lane change completed in the step); `infos[agent]` holds the possible
   actions of the new state (`action_mask`, int8) and the reward's parts;
 - the episode ends by its time limit (the phase's `sim_s`): every agent is truncated, none
-  terminated. An impossible action (masked: left from the leftmost lane, right from lane 0) is
-  carried out, and recorded, as keep.
+  terminated. An impossible action (masked) is carried out, and recorded, as keep.
 
-Recording (`lake=`, `run=`, `policy=`): each completed episode is committed through the lake's
-`EpisodeWriter` with the built-in rows (`action`/`reward` on the AVs' rows from the first control
-step on; the last row's action is keep, as the built-in's last action, it is never carried out);
-an evaluation episode gets its baseline twin (no control, same seed). The run's profile snapshot
-carries the policy's name under `policy` (docs/env.md). libsumo holds one simulation per
-process: one episode at a time per process, whichever environment object runs it.
+Rows: every vehicle every step, from the first step after insertion (`collect.steps.StepRows`),
+`action`/`reward` on the AVs' rows from the first control step on; the last row's action is
+keep (never carried out). They go where `reset_arrays(write=...)` says (the built-in loop's
+writer), or, when the environment records itself (`lake=`, `run=`, `policy=`), into the lake:
+each completed episode is committed through the lake's `EpisodeWriter`, and an evaluation
+episode gets its baseline twin (no control, same seed). The run's profile snapshot carries the
+policy's name under `policy` (docs/env.md). libsumo holds one simulation per process: one
+episode at a time per process, whichever environment object runs it.
 """
 
 from __future__ import annotations
@@ -37,25 +41,28 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-import pyarrow.parquet as pq
+import pyarrow as pa
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from collect.dqn import random_valid, reward_parts
+from collect.mdp import observe, random_valid, reward_parts
 from collect.network import network_xml
 from collect.profile import Profile, check_name, load_profile, parse_scenario, vehicle_counts
 from collect.scenario import AV
 from collect.seeds import eval_seed, train_seed
-from collect.sim import ACTION_KEEP, N_ACTIONS, RingSim, StepState
+from collect.sim import ACTION_KEEP, N_ACTIONS, NO_ACTION, RingSim, StepState
 from collect.steps import StepRows, vehicles_table
-from collect.train import EpisodeSteps, _record, play_evaluation
-from lake.schema import NETWORK_FILE
-from lake.writer import EpisodeWriter, episode_file, is_committed, write_run
+from lake import read
+from lake.schema import NETWORK_FILE, PHASES
+from lake.writer import EpisodeWriter, is_committed, write_run
 
 STATE_FEATURES = 4  # per vehicle in `state()`: position, lane, speed, class
-ENV_PHASES = ("train", "eval")  # the phases an environment's episodes are recorded as
+ENV_PHASES = ("train", "eval")  # the phases an environment that records itself records as
 POLICY_KEY = "policy"  # the run profile snapshot's key naming the policy that drove the AVs
+PROGRESS_EVERY_S = 50.0  # simulated seconds between progress reports
 
+# (episode, simulated time [s], None once the episode is committed)
+Progress = Callable[[int, float | None], None]
 # A scripted policy for the AVs: (states float32 [m, state_size], possible actions bool [m, 3])
 # -> actions [m] (0 keep, 1 left, 2 right).
 Scripted = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -76,39 +83,18 @@ class Observation:
     reward: np.ndarray  # float64 [m], received for the step that ended at t
     parts: dict[str, np.ndarray]  # the reward's parts, keyed like the profile's weights
     truncated: bool  # the episode's time limit is reached
+    veh: np.ndarray  # int64 [m], each AV's vehicle index
+    fleet: np.ndarray  # int8 [m], each AV's fleet code (`vehicles.fleet`)
+    ring: StepState  # the whole ring at t, for scripted drivers that read it
 
 
-class _Episode:
-    """The episode under way: the built-in loop over its steps (`collect.train.EpisodeSteps`,
-    suspended at each control step until the agents' actions come), its rows, and where
-    recording, its writer."""
+@dataclass
+class Finished:
+    """A completed episode, ready to commit: its `episodes` columns (the learning ones null) and
+    its `vehicles` rows."""
 
-    def __init__(self, sim: RingSim, state: StepState, episode: int, seed: int,
-                 writer: EpisodeWriter | None) -> None:  # fmt: skip
-        self.seed, self.wall0, self.writer = seed, time.perf_counter(), writer
-        self.rows = StepRows(sim.draws.cls, episode, sim.profile.lake.row_group_rows)
-        write = _discard if writer is None else writer.write_steps
-        self.steps = EpisodeSteps(sim, state, self.rows, write)
-        self._decisions = iter(self.steps)
-        self.total_reward = 0.0
-
-    def next(self, chosen: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The AVs' actions at the step last yielded (None before the first), the episode on
-        to its next control step; that step's (states, possible actions, rewards)."""
-        if chosen is not None:
-            self.steps.act(chosen)
-        decision = next(self._decisions)
-        self.total_reward += float(decision[2].sum())
-        return decision
-
-    def finish(self, chosen: np.ndarray) -> None:
-        """The last state's actions (never carried out): its rows, the episode's last batch."""
-        self.steps.act(chosen)
-        for _ in self._decisions:
-            raise RuntimeError("the episode went on after its time limit")
-
-    def close(self) -> None:
-        self._decisions.close()
+    record: dict[str, Any]
+    vehicles: pa.Table
 
 
 def _discard(batch: object) -> None:
@@ -118,9 +104,11 @@ def _discard(batch: object) -> None:
 class RingEnv(ParallelEnv):
     """The ring as a PettingZoo parallel environment: one agent per AV of `scenario`.
 
-    `profile` is a Profile or a profile name; `phase` ("train" or "eval") sets the episode length
-    (`train.sim_s` or `sim.sim_s`), the default seeds (the built-in seed of the phase's next
-    episode when `reset` is given none) and, when recording, the phase the episodes go to.
+    `profile` is a Profile or a profile name; `phase` (one of the lake's phases) sets the episode
+    length (`train.sim_s` in `train`, `sim.sim_s` otherwise), the default seeds (the built-in seed
+    of the phase's next episode when `reset` is given none), whether the AVs are controlled (not
+    in `baseline`) and, when recording, the phase the episodes go to (`train` or `eval`).
+    `progress(episode, t)` is called every PROGRESS_EVERY_S simulated seconds.
     """
 
     metadata = {"name": "ringlake_ring_v0", "render_modes": [], "is_parallelizable": True}
@@ -135,30 +123,39 @@ class RingEnv(ParallelEnv):
         run: str | None = None,
         policy: str | None = None,
         baselines: bool = True,
+        progress: Progress | None = None,
     ) -> None:
         self.profile = profile = load_profile(profile) if isinstance(profile, str) else profile
         self.scenario = scenario = scenario or profile.scenarios[0]
         density, share = parse_scenario(scenario)
-        if phase not in ENV_PHASES:
-            raise ValueError(f"phase {phase!r}: must be one of {', '.join(ENV_PHASES)}")
+        if phase not in PHASES:
+            raise ValueError(f"phase {phase!r}: must be one of {', '.join(PHASES)}")
         n, n_av = vehicle_counts(density, share, profile.ring.lanes, profile.ring.length_m)
-        if n_av == 0:
+        controlled = phase != "baseline"
+        if n_av == 0 and controlled:
             raise ValueError(f"scenario {scenario!r} has no AVs, so no agents")
-        self.phase = phase
+        self.phase, self.progress = phase, progress
         self.possible_agents = [agent_name(k) for k in range(n_av)]
         self.agents: list[str] = []
         self.render_mode = None
-        self._observation_space = spaces.Box(-np.inf, np.inf, (profile.dqn.state_size,), np.float32)
+        state_shape = (profile.control.state_size,)
+        self._observation_space = spaces.Box(-np.inf, np.inf, state_shape, np.float32)
         self._action_space = spaces.Discrete(N_ACTIONS)
         self.state_space = spaces.Box(-1.0, np.inf, (STATE_FEATURES * n,), np.float32)
-        self.sim = RingSim(profile, scenario, profile.episode_s(phase), controlled=True)
+        self.sim = RingSim(profile, scenario, profile.episode_s(phase), controlled=controlled)
         self.episode = -1  # the current episode's number (its lake episode when recording)
         self.episode_seed: int | None = None  # the current episode's seed
+        self.finished: Finished | None = None  # the last episode, once truncated
+        self.total_reward = 0.0  # the AVs' rewards summed over the episode's control steps
         self._obs: Observation | None = None
-        self._state: StepState | None = None
-        self._episode: _Episode | None = None
+        self._rows: StepRows | None = None
+        self._write: Callable[[pa.RecordBatch], None] = _discard
+        self._writer: EpisodeWriter | None = None  # the environment's own, when recording
+        self._wall0 = 0.0
         self.lake, self.run, self.policy, self.baselines = None, run, policy, baselines
         if lake is not None:
+            if phase not in ENV_PHASES:
+                raise ValueError(f"phase {phase!r}: recording is for {', '.join(ENV_PHASES)}")
             if run is None or policy is None:
                 raise ValueError("recording into a lake needs run= and policy= (names)")
             check_name(run, "run")
@@ -177,35 +174,52 @@ class RingEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         """The whole ring now, for a centralised critic (MAPPO): per vehicle in vehicle-index
         order, position along the ring / ring length, lane / (lanes - 1), speed /
-        `dqn.speed_scale_mps`, +1 AV or -1 HV; float32 [4 · vehicles]."""
-        s, ring = self._state, self.profile.ring
-        if s is None:
+        `control.speed_scale_mps`, +1 AV or -1 HV; float32 [4 · vehicles]."""
+        if self._obs is None:
             raise RuntimeError("state() before reset()")
+        s, ring = self._obs.ring, self.profile.ring
         features = (
             s.pos_m / ring.length_m,
             s.lane / max(ring.lanes - 1, 1),
-            s.speed_mps / self.profile.dqn.speed_scale_mps,
+            s.speed_mps / self.profile.control.speed_scale_mps,
             np.where(s.cls == AV, 1.0, -1.0),
         )
         return np.stack(features, axis=1).astype(np.float32).ravel()
 
-    # -- the array form (agent order), which the dict form and the Gymnasium wrapper use
-    def reset_arrays(self, seed: int | None = None) -> Observation:
-        """Start an episode, run its loading period; the first control step's observation."""
+    # -- the array form (agent order): the built-in loop's, and under the dict form and the
+    # Gymnasium wrapper
+    def reset_arrays(
+        self,
+        seed: int | None = None,
+        *,
+        episode: int | None = None,
+        write: Callable[[pa.RecordBatch], None] | None = None,
+    ) -> Observation:
+        """Start an episode (number `episode`, by default the next), run its loading period;
+        the first control step's observation. Its rows go to `write` (else, recording, to the
+        lake; else nowhere)."""
         self._abort()
-        self.episode = self._next_episode()
+        self.episode = self._next_episode() if episode is None else episode
         self.episode_seed = self._default_seed(self.episode) if seed is None else int(seed)
-        if self.lake is not None and self.phase == "eval" and self.baselines:
-            self._record_baseline_twin()  # before this episode's SUMO starts: one per process
-        state = self.sim.reset(self.episode_seed)
-        writer = None
-        if self.lake is not None:
+        if write is None and self.lake is not None:
+            if self.phase == "eval" and self.baselines:
+                self._record_baseline_twin()  # before this episode's SUMO starts: one per process
             level = self.profile.lake.compression_level
-            writer = EpisodeWriter(self.lake, self.run, self.phase, self.scenario, self.episode,
-                                   level)  # fmt: skip
-        self._episode = _Episode(self.sim, state, self.episode, self.episode_seed, writer)
-        try:  # the loading period (no actions, no agents yet), up to the first control step
-            return self._observe(self._episode.next(None))
+            self._writer = EpisodeWriter(self.lake, self.run, self.phase, self.scenario,
+                                         self.episode, level)  # fmt: skip
+            write = self._writer.write_steps
+        self._write = write or _discard
+        self.finished, self.total_reward = None, 0.0
+        self._wall0 = time.perf_counter()
+        try:
+            state = self.sim.reset(self.episode_seed)
+            self._rows = StepRows(
+                self.sim.draws.cls, self.episode, self.profile.lake.row_group_rows
+            )
+            while state.possible is None and not self.sim.done:  # loading: the AVs do not act
+                self._append(state, None, None)
+                state = self.sim.step(None)
+            return self._observe(state)
         except BaseException:
             self._abort()
             raise
@@ -220,44 +234,88 @@ class RingEnv(ParallelEnv):
             raise ValueError(
                 f"actions: must be {len(sim.agents)} values in 0 (keep), 1 (left), 2 (right)"
             )
-        # an impossible lane change is a keep: the lane does not exist
+        # an impossible lane change is a keep: the lane does not exist, or SUMO would refuse it
         chosen = np.where(obs.mask[np.arange(len(chosen)), chosen], chosen, ACTION_KEEP)
         try:
-            return self._observe(self._episode.next(chosen.astype(np.int8)))
+            action = self._append(obs.ring, chosen.astype(np.int8), obs.reward)
+            return self._observe(sim.step(action))
         except BaseException:
             self._abort()
             raise
 
-    def _observe(self, decision: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Observation:
-        sim, cfg = self.sim, self.profile.dqn
-        states, mask, r = decision
-        self._state = state = self._episode.steps.state
-        parts = reward_parts(state.speed_mps[sim.agents], state.lane_change[sim.agents], cfg)
-        self._obs = Observation(state.t, states, mask, r, parts, sim.done)
-        if sim.done:
+    def _append(
+        self, state: StepState, chosen: np.ndarray | None, reward: np.ndarray | None
+    ) -> np.ndarray | None:
+        """The step's rows (the AVs' actions and rewards where they act); the actions spread
+        over all vehicles (NO_ACTION for the rest), as the simulation takes them."""
+        rows, sim = self._rows, self.sim
+        action = rewards = None
+        if chosen is not None:
+            action = np.full(sim.draws.n, NO_ACTION, np.int8)
+            rewards = np.full(sim.draws.n, np.nan, np.float32)
+            action[sim.agents], rewards[sim.agents] = chosen, reward
+        rows.append(state, action, rewards)
+        if rows.full:
+            self._write(rows.take())
+        every = max(1, round(PROGRESS_EVERY_S / self.profile.sim.step_s))
+        if self.progress is not None and sim.k % every == 0:
+            self.progress(self.episode, state.t)
+        return action
+
+    def _observe(self, state: StepState) -> Observation:
+        sim, control, ring = self.sim, self.profile.control, self.profile.ring
+        agents = sim.agents
+        if state.possible is None:  # an episode without control: run to its end
+            self._append(state, None, None)
+            self._obs = Observation(
+                state.t, np.zeros((0, control.state_size), np.float32), np.zeros((0, 3), bool),
+                np.zeros(0), {}, True, agents[:0], sim.draws.fleet[:0], state,
+            )  # fmt: skip
             self._finish()
-        return self._obs
+            return self._obs
+        states, mask, r = observe(state, agents, control, ring.lanes, ring.length_m)
+        parts = reward_parts(state.speed_mps[agents], state.lane_change[agents], control)
+        self.total_reward += float(r.sum())
+        self._obs = obs = Observation(
+            state.t, states, mask, r, parts, sim.done, agents, sim.draws.fleet[agents], state
+        )
+        if sim.done:  # the last row: its action keep, never carried out
+            self._append(state, np.full(len(agents), ACTION_KEEP, np.int8), r)
+            self._finish()
+        return obs
 
     def _finish(self) -> None:
-        """The episode's end: its last rows (their action keep), the commit if recording, SUMO
-        freed."""
-        episode, sim = self._episode, self.sim
-        episode.finish(np.full(len(sim.agents), ACTION_KEEP, np.int8))
-        if episode.writer is not None:
-            record = _record(self.profile, self.phase, sim, episode.seed, episode.rows,
-                             episode.wall0)  # fmt: skip
-            record["total_reward"] = episode.total_reward
-            episode.writer.commit(vehicles_table(sim.draws, sim.ids, self.episode), record)
-        self._episode = None
+        """The episode's end: its last rows, its record, the commit if the environment records
+        itself; SUMO freed."""
+        rows, sim = self._rows, self.sim
+        if rows.used:
+            self._write(rows.take())
+        controlled = self.phase != "baseline"
+        record = {
+            "seed": self.episode_seed,
+            "sim_s": self.profile.episode_s(self.phase),
+            "step_s": self.profile.sim.step_s,
+            "n_vehicles": sim.draws.n,
+            "n_av": int((sim.draws.cls == AV).sum()),
+            "lane_changes": rows.lane_changes,
+            "wall_s": time.perf_counter() - self._wall0,
+            "total_reward": self.total_reward if controlled else None,
+            "mean_loss": None,
+            "epsilon": None,
+            "learning_rate": None,
+            "checkpoint": None,
+        }
+        self.finished = Finished(record, vehicles_table(sim.draws, sim.ids, self.episode))
         sim.close()
+        if self._writer is not None:
+            writer, self._writer = self._writer, None
+            writer.commit(self.finished.vehicles, self.finished.record)
 
     def _abort(self) -> None:
         """Drop an unfinished episode (nothing of a recording becomes visible) and free SUMO."""
-        if self._episode is not None:
-            self._episode.close()
-            if self._episode.writer is not None:
-                self._episode.writer.abort()
-            self._episode = None
+        if self._writer is not None:
+            self._writer.abort()
+            self._writer = None
         self.sim.close()
 
     def _next_episode(self) -> int:
@@ -269,35 +327,28 @@ class RingEnv(ParallelEnv):
 
     def _default_seed(self, episode: int) -> int:
         """The built-in seed of the phase's episode (an evaluation's is its baseline twin's)."""
-        if self.phase == "eval":
-            return eval_seed(self.profile, episode)
-        return train_seed(self.profile, episode)
+        if self.phase == "train":
+            return train_seed(self.profile, episode)
+        return eval_seed(self.profile, episode)
 
     def _record_baseline_twin(self) -> None:
         """The baseline (no control) episode of the same number and seed, as the built-in's."""
         lake, run, scenario, e, seed = (
-            self.lake,
-            self.run,
-            self.scenario,
-            self.episode,
-            self.episode_seed,
-        )
-        if is_committed(lake, run, "baseline", scenario, e):
-            path = episode_file(lake, "episodes", run, "baseline", scenario, e)
-            twin_seed = pq.read_table(path, columns=["seed"])["seed"][0].as_py()
-            if twin_seed != seed:
+            self.lake, self.run, self.scenario, self.episode, self.episode_seed
+        )  # fmt: skip
+        committed = read.record(lake, run, "baseline", scenario, e)
+        if committed is not None:
+            if committed["seed"] != seed:
                 raise ValueError(
                     f"eval {scenario} episode {e}: seed {seed} differs from its committed "
-                    f"baseline twin's {twin_seed}; reset with that seed or use another run"
+                    f"baseline twin's {committed['seed']}; reset with that seed or use another run"
                 )
             return
-        wall0 = time.perf_counter()
-        with EpisodeWriter(
-            lake, run, "baseline", scenario, e, self.profile.lake.compression_level
-        ) as w:
-            sim, rows, _ = play_evaluation(self.profile, scenario, e, seed, None, w.write_steps)
-            record = _record(self.profile, "baseline", sim, seed, rows, wall0)
-            w.commit(vehicles_table(sim.draws, sim.ids, e), record)
+        twin = RingEnv(self.profile, scenario, "baseline")
+        level = self.profile.lake.compression_level
+        with EpisodeWriter(lake, run, "baseline", scenario, e, level) as writer:
+            twin.reset_arrays(seed, episode=e, write=writer.write_steps)
+            writer.commit(twin.finished.vehicles, twin.finished.record)
 
     # -- the PettingZoo API
     def reset(
@@ -326,25 +377,26 @@ class RingEnv(ParallelEnv):
         return out
 
     def _dicts(self, obs: Observation) -> tuple[dict, dict, dict, dict, dict]:
-        agents, sim = self.possible_agents, self.sim
-        mask = obs.mask.astype(np.int8)
+        agents = self.possible_agents
         observations = {a: obs.states[k] for k, a in enumerate(agents)}
         rewards = {a: float(obs.reward[k]) for k, a in enumerate(agents)}
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, obs.truncated)
-        infos = {
-            a: {
-                "action_mask": mask[k],
-                "veh": int(sim.agents[k]),
-                "t": obs.t,
-                "reward_parts": {name: float(part[k]) for name, part in obs.parts.items()},
-            }
-            for k, a in enumerate(agents)
-        }
+        infos = {a: agent_info(obs, k) for k, a in enumerate(agents)}
         return observations, rewards, terminations, truncations, infos
 
     def close(self) -> None:
         self._abort()
+
+
+def agent_info(obs: Observation, k: int) -> dict[str, Any]:
+    """The info of the `k`-th AV: its possible actions (int8), vehicle index, time, reward parts."""
+    return {
+        "action_mask": obs.mask[k].astype(np.int8),
+        "veh": int(obs.veh[k]),
+        "t": obs.t,
+        "reward_parts": {name: float(part[k]) for name, part in obs.parts.items()},
+    }
 
 
 def run_snapshot(profile: Profile, policy: str) -> dict[str, Any]:
@@ -391,7 +443,7 @@ class RingGymEnv(gymnasium.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self._obs = self.ring.reset_arrays(seed)
-        return self._obs.states[self.agent], self._info()
+        return self._obs.states[self.agent], agent_info(self._obs, self.agent)
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         obs = self._obs
@@ -404,19 +456,10 @@ class RingGymEnv(gymnasium.Env):
         chosen[self.agent] = int(action)
         self._obs = obs = self.ring.step_arrays(chosen)
         k = self.agent
-        return obs.states[k], float(obs.reward[k]), False, obs.truncated, self._info()
+        return obs.states[k], float(obs.reward[k]), False, obs.truncated, agent_info(obs, k)
 
     def action_masks(self) -> np.ndarray:
         return self._obs.mask[self.agent]
-
-    def _info(self) -> dict[str, Any]:
-        obs, k = self._obs, self.agent
-        return {
-            "action_mask": obs.mask[k].astype(np.int8),
-            "veh": int(self.ring.sim.agents[k]),
-            "t": obs.t,
-            "reward_parts": {name: float(part[k]) for name, part in obs.parts.items()},
-        }
 
     def close(self) -> None:
         self.ring.close()

@@ -22,12 +22,10 @@ import queue
 import socket
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
+from collect.jobs import Job, init_worker, run_job
 from collect.profile import Profile
-
-if TYPE_CHECKING:  # collect.sweep imports torch and SUMO: only once a job runs
-    from collect.sweep import Job
 
 EXECUTORS = ("pool", "ray")
 RAY_TASK_RETRIES = 3  # reruns of a job whose worker process died (Ray's default for tasks)
@@ -79,13 +77,11 @@ class PoolExecutor:
         self._running: dict[Future, Job] = {}
 
     def __enter__(self) -> PoolExecutor:
-        from collect import sweep
-
         ctx = mp.get_context("spawn")
         self._manager = ctx.Manager()
         self._queue = self._manager.Queue()
         self._pool = ProcessPoolExecutor(
-            self.workers, mp_context=ctx, initializer=sweep.init_worker, initargs=(self._queue,)
+            self.workers, mp_context=ctx, initializer=init_worker, initargs=(self._queue,)
         )
         return self
 
@@ -94,9 +90,7 @@ class PoolExecutor:
         self._manager.shutdown()
 
     def submit(self, profile: Profile, lake: Path, run: str, job: Job) -> None:
-        from collect import sweep
-
-        self._running[self._pool.submit(sweep.run_job, profile, lake, run, job)] = job
+        self._running[self._pool.submit(run_job, profile, lake, run, job)] = job
 
     def wait(self, timeout_s: float) -> list[Done]:
         done, _ = wait(list(self._running), timeout=timeout_s, return_when=FIRST_COMPLETED)
@@ -125,10 +119,8 @@ def _ray_job(progress: Any, profile: Profile, lake: Path, run: str, job: Job) ->
     """The body of a Ray task: the pool worker's initialiser, then the job (and the node)."""
     import ray
 
-    from collect import sweep
-
-    sweep.init_worker(progress, actors_on="ray")
-    return ray.get_runtime_context().get_node_id(), sweep.run_job(profile, lake, run, job)
+    init_worker(progress, envs_on="ray")
+    return ray.get_runtime_context().get_node_id(), run_job(profile, lake, run, job)
 
 
 # Ray turns 127.0.0.1 into the machine's interface address unless this is "0"; then every Ray

@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from collect.profile import Ring, Vehicles
+from collect.profile import Control, Ring, Vehicles
 
 NETWORK_NAME, VTYPES_NAME = "ring.net.xml", "vtypes.add.xml"
 SHAPE_POINTS = 32  # polyline points per edge: enough that x, y lie within ~1 cm of the arc
@@ -60,10 +60,12 @@ def _nodes_and_edges(ring: Ring) -> tuple[str, str]:
     return "\n".join(nodes) + "\n", "\n".join(edges) + "\n"
 
 
-def vtypes_xml(vehicles: Vehicles) -> str:
-    """The two vehicle types: IDM car following, LC2013 lane changing, no speed factor spread."""
+def vtypes_xml(vehicles: Vehicles, control: Control) -> str:
+    """The two vehicle types: IDM car following, LC2013 lane changing, no speed factor spread;
+    the AV type with the LC2013 parameters of `[control]` (a strategic lookahead of 0 is
+    SUMO's own, not written)."""
 
-    def vtype(type_id: str, tau: float, max_speed: float) -> str:
+    def vtype(type_id: str, tau: float, max_speed: float, lc: dict | None = None) -> str:
         attrs = {
             "id": type_id,
             "length": vehicles.length_m,
@@ -76,6 +78,7 @@ def vtypes_xml(vehicles: Vehicles) -> str:
             "speedDev": 0.0,
             "carFollowModel": "IDM",
             "laneChangeModel": "LC2013",
+            **(lc or {}),
         }
         return "  <vType " + " ".join(f"{k}={quoteattr(str(v))}" for k, v in attrs.items()) + "/>"
 
@@ -83,11 +86,23 @@ def vtypes_xml(vehicles: Vehicles) -> str:
         [
             "<additional>",
             vtype("HV", vehicles.tau_hv_s, vehicles.hv_max_speed_mps[1]),
-            vtype("AV", vehicles.tau_av_no_leader_s, vehicles.av_max_speed_mps[1]),
+            vtype("AV", vehicles.tau_av_no_leader_s, vehicles.av_max_speed_mps[1], av_lc(control)),
             "</additional>",
             "",
         ]
     )
+
+
+def av_lc(control: Control) -> dict[str, float]:
+    """The AV vType's LC2013 attributes from `[control]`."""
+    lc = {
+        "lcAssertive": control.av_lc_assertive,
+        "lcCooperative": control.av_lc_cooperative,
+        "lcSpeedGain": control.av_lc_speed_gain,
+    }
+    if control.av_lc_strategic_lookahead_m > 0:
+        lc["lcStrategicLookahead"] = control.av_lc_strategic_lookahead_m
+    return lc
 
 
 @functools.lru_cache(maxsize=8)
@@ -98,11 +113,13 @@ def network_xml(ring: Ring) -> str:
         return _netconvert(ring, Path(tmp))
 
 
-def write_network(ring: Ring, vehicles: Vehicles, folder: Path) -> tuple[Path, Path]:
+def write_network(
+    ring: Ring, vehicles: Vehicles, control: Control, folder: Path
+) -> tuple[Path, Path]:
     """(network file, vehicle-type file) written into `folder`, which the caller owns."""
     net, vtypes = Path(folder) / NETWORK_NAME, Path(folder) / VTYPES_NAME
     net.write_text(network_xml(ring))
-    vtypes.write_text(vtypes_xml(vehicles))
+    vtypes.write_text(vtypes_xml(vehicles, control))
     return net, vtypes
 
 

@@ -68,18 +68,51 @@ class Eval:
 
 
 @dataclass(frozen=True)
-class Dqn:
-    """The shared DQN: state, reward, network and learning (paper values where it gives them)."""
+class Control:
+    """The AVs' decision problem (the MDP the environment poses, whoever learns it): what an AV
+    observes, its reward, the actions it may take and how SUMO carries a request out, and the
+    LC2013 parameters of the AV vehicle type."""
 
+    # observation
     state_size: int = field(default=200, metadata=_range(9, 10_000))
     sensing_radius_m: float = field(default=100.0, metadata=_range(1.0, 10_000.0))
     state_encoding: str = field(
         default="relative", metadata={"choices": ("relative", "absolute", "lanes")}
     )
     speed_scale_mps: float = field(default=30.0, metadata=_range(0.0, 100.0, lo_open=True))
-    hidden: tuple[int, ...] = field(default=(256, 128, 64), metadata=_range(1, 4096))
+    # reward
     w_speed: float = field(default=0.1, metadata=_range(0.0, 100.0))
     w_lane_change: float = field(default=1.0, metadata=_range(0.0, 1000.0))
+    # actions: the AVs' lane-change mode from the end of the loading period, how long a request
+    # stays pending, and whether a change SUMO would refuse is masked out of the actions
+    lane_change_mode: int = field(default=768, metadata=_range(0, 4095))
+    request_s: float = field(default=0.5, metadata=_range(0.0, 60.0, lo_open=True))
+    mask_unsafe_changes: bool = True
+    # the lane seeker (the `seek` comparator): it asks for the adjacent lane whose nearest
+    # vehicle ahead is faster than its own lane's by more than this
+    seek_gain_mps: float = field(default=1.0, metadata=_range(0.0, 100.0))
+    # the AV vType's LC2013 parameters (SUMO's defaults; they act in every phase, the
+    # baseline's included); lookahead 0 leaves SUMO's own strategic lookahead
+    av_lc_assertive: float = field(default=1.0, metadata=_range(0.0, 100.0, lo_open=True))
+    av_lc_cooperative: float = field(default=1.0, metadata=_range(0.0, 1.0))
+    av_lc_speed_gain: float = field(default=1.0, metadata=_range(0.0, 100.0))
+    av_lc_strategic_lookahead_m: float = field(default=0.0, metadata=_range(0.0, 100_000.0))
+
+
+# The keys that moved from [dqn] to [control] (the decision problem's own section): an old
+# profile naming one under [dqn] is refused with the new place, neither ignored nor moved.
+MOVED_TO_CONTROL = (
+    "state_size", "sensing_radius_m", "state_encoding", "speed_scale_mps", "w_speed",
+    "w_lane_change", "lane_change_mode", "mask_unsafe_changes",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Dqn:
+    """The learner of the built-in agents: network, optimiser, replay, exploration and update
+    schedule (paper values where it gives them)."""
+
+    hidden: tuple[int, ...] = field(default=(256, 128, 64), metadata=_range(1, 4096))
     dueling: bool = False
     double: bool = False
     gamma: float = field(default=0.99, metadata=_range(0.0, 1.0, hi_open=True))
@@ -93,8 +126,6 @@ class Dqn:
     epsilon_start: float = field(default=1.0, metadata=_range(0.0, 1.0))
     epsilon_end: float = field(default=0.01, metadata=_range(0.0, 1.0))
     epsilon_decay_episodes: float = field(default=300.0, metadata=_range(0.0, 1e9, lo_open=True))
-    lane_change_mode: int = field(default=768, metadata=_range(0, 4095))
-    mask_unsafe_changes: bool = True
     torch_threads: int = field(default=1, metadata=_range(1, 256))
 
 
@@ -123,7 +154,7 @@ class Lake:
     row_group_rows: int = field(default=65_536, metadata=_range(1_000, 10_000_000))
 
 
-FLEET_POLICIES = ("dqn", "keep", "random")
+FLEET_POLICIES = ("dqn", "keep", "random", "seek")
 
 
 @dataclass(frozen=True)
@@ -164,6 +195,7 @@ class Profile:
     sim: Sim = Sim()
     eval: Eval = Eval()
     train: Train = Train()
+    control: Control = Control()
     dqn: Dqn = Dqn()
     idm: Idm = Idm()
     lake: Lake = Lake()
@@ -271,6 +303,13 @@ def _convert(value: Any, f: dataclasses.Field, tp: Any, key: str) -> Any:
 
 def _build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    if cls is Dqn:
+        for key in data:
+            if key in MOVED_TO_CONTROL:
+                raise ProfileError(
+                    f"dqn.{key}: moved to [control] (the decision problem's section); "
+                    f"write it as control.{key}"
+                )
     for key in data:
         if key not in fields:
             raise ProfileError(f"{prefix}{key}: unknown key; allowed: {', '.join(sorted(fields))}")

@@ -37,9 +37,9 @@ def network_seed(profile: Profile, scenario: str, fleet: str | None = None) -> i
 
 
 def learner_rng(seed: int) -> np.random.Generator:
-    """The generator of the minibatches a learner draws for training episode `seed` when its
-    actors play apart from it (`train.actors` > 1; with one actor they come from the episode's
-    own generator, between its exploration draws)."""
+    """The generator of the minibatches a learner draws in the round whose first training
+    episode has seed `seed` (apart from the episodes' exploration draws, so that an episode's
+    actions depend only on its own generator and the network)."""
     return np.random.default_rng((seed, 1))
 
 

@@ -54,6 +54,22 @@ class StepState:
     possible: np.ndarray | None = None
 
 
+# LC2013 state bits (libsumo.constants: LCA_UNKNOWN, LCA_BLOCKED, LCA_LEFT, LCA_RIGHT)
+LCA_UNKNOWN, LCA_BLOCKED, LCA_LEFT, LCA_RIGHT = 1 << 30, 268459520, 2, 4
+
+
+def could_change(states: tuple[int, int], direction: int) -> bool:
+    """TraCI's `vehicle.couldChangeLane` from the one `getLaneChangeState` read it makes
+    (`states`: the lane-change model's state and the state after TraCI's requests), without
+    the Python wrappers around it: no change where the vehicle changed lane in the last step
+    (its state no longer applies), else whether the model's state is known and not blocked."""
+    state, requested = states
+    side = LCA_LEFT if direction == 1 else LCA_RIGHT
+    if requested & LCA_BLOCKED == 0 and requested & side:
+        return False
+    return state != LCA_UNKNOWN and state & LCA_BLOCKED == 0
+
+
 def action_mask(lane: np.ndarray, lanes: int) -> np.ndarray:
     """Which actions the lanes allow, bool [n, 3]: no left from the leftmost, no right from 0."""
     mask = np.ones((len(lane), N_ACTIONS), dtype=bool)
@@ -208,7 +224,7 @@ class RingSim:
         libsumo = self._sumo = import_libsumo()
         # SUMO reads its input files when it starts, so they need to exist only for that moment
         with tempfile.TemporaryDirectory(prefix="ringlake-net-") as tmp:
-            net, vtypes = write_network(profile.ring, profile.vehicles, Path(tmp))
+            net, vtypes = write_network(profile.ring, profile.vehicles, profile.control, Path(tmp))
             libsumo.start(sumo_args(profile, seed, net, vtypes))
         self.ids = add_vehicles(profile, draws, libsumo)
         # The SWIG extension's functions, not libsumo's Python wrappers around them: the wrappers
@@ -218,7 +234,7 @@ class RingSim:
         self._get_lane, self._get_distance = native.vehicle_getLaneIndex, native.vehicle_getDistance
         self._set_tau, self._change_lane = native.vehicle_setTau, native.vehicle_changeLane
         self._set_mode = native.vehicle_setLaneChangeMode
-        self._could_change = libsumo.vehicle.couldChangeLane
+        self._lane_change_state = native.vehicle_getLaneChangeState
         self._tau = np.full(draws.n, np.nan)
         self._lane = draws.depart_lane.copy()
         self._controlling = False
@@ -239,18 +255,20 @@ class RingSim:
     def step(self, action: np.ndarray | None) -> StepState:
         libsumo, ids, step_s = self._sumo, self.ids, self.profile.sim.step_s
         if action is not None:
+            control = self.profile.control
             if not self._controlling:  # the AVs' own lane-change decisions end here
                 for i in self.agents:
-                    self._set_mode(ids[i], self.profile.dqn.lane_change_mode)
+                    self._set_mode(ids[i], control.lane_change_mode)
                 self._controlling = True
-            # A request lasting half a step is tried in the coming step only: one lasting a
-            # whole step stays pending into the next, and a blocked change would then be
-            # carried out one step late, after the AV had already chosen to keep its lane.
+            # A request lasting half a step (the default `control.request_s`) is tried in the
+            # coming step only: one lasting a whole step stays pending into the next, and a
+            # blocked change would then be carried out one step late, after the AV had already
+            # chosen to keep its lane.
             lane = self._lane
             for i in np.flatnonzero(action == ACTION_LEFT):
-                self._change_lane(ids[i], int(lane[i]) + 1, 0.5 * step_s)
+                self._change_lane(ids[i], int(lane[i]) + 1, control.request_s)
             for i in np.flatnonzero(action == ACTION_RIGHT):
-                self._change_lane(ids[i], int(lane[i]) - 1, 0.5 * step_s)
+                self._change_lane(ids[i], int(lane[i]) - 1, control.request_s)
         self.k += 1
         libsumo.simulationStep()
         t = self.k * step_s
@@ -293,16 +311,18 @@ class RingSim:
 
     def possible_actions(self, lane: np.ndarray) -> np.ndarray:
         """The AVs' possible actions now, bool [len(agents), 3]. Keep always; left and right
-        where the lane exists and, with `dqn.mask_unsafe_changes`, where SUMO would carry the
+        where the lane exists and, with `control.mask_unsafe_changes`, where SUMO would carry the
         change out in the coming step (`vehicle.couldChangeLane`: no other vehicle's gap
         violated), so that a chosen change happens and pays its penalty, and a refused request
         is never an action."""
         mask = action_mask(lane[self.agents], self.profile.ring.lanes)
-        if self.profile.dqn.mask_unsafe_changes:
-            ids, could = self.ids, self._could_change
+        if self.profile.control.mask_unsafe_changes:
+            ids, state = self.ids, self._lane_change_state
             for column, direction in ((ACTION_LEFT, 1), (ACTION_RIGHT, -1)):
                 rows = np.flatnonzero(mask[:, column])
-                mask[rows, column] = [could(ids[self.agents[k]], direction) for k in rows]
+                mask[rows, column] = [
+                    could_change(state(ids[self.agents[k]], direction), direction) for k in rows
+                ]
         return mask
 
     def close(self) -> None:

@@ -12,27 +12,12 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
 
-from collect.actors import open_actors
+from collect.executors import Executor
+from collect.jobs import Job
 from collect.profile import Profile, parse_scenario, vehicle_counts
 from collect.progress import episode_note, progress_display
-from collect.train import COMPARATORS, evaluation_episode, train_scenario
-
-if TYPE_CHECKING:
-    from collect.executors import Executor
-
-
-@dataclass(frozen=True)
-class Job:
-    phase: str
-    scenario: str
-    episodes: tuple[int, ...]
-    after: tuple[str, ...] = ()  # keys of jobs that must finish first
-
-    @property
-    def key(self) -> str:
-        return f"{self.phase}/{self.scenario}/{self.episodes[0]}"
+from lake.schema import COMPARATOR_PHASES
 
 
 def plan(profile: Profile, scenarios: tuple[str, ...], phases: tuple[str, ...]) -> list[Job]:
@@ -48,7 +33,7 @@ def plan(profile: Profile, scenarios: tuple[str, ...], phases: tuple[str, ...]) 
         after = (f"train/{scenario}/0",) if "train" in phases else ()
         if "eval" in phases:
             jobs += [Job("eval", scenario, (e,), after) for e in evaluations]
-        for phase in ("baseline", *COMPARATORS):
+        for phase in ("baseline", *COMPARATOR_PHASES):
             if phase in phases:
                 jobs += [Job(phase, scenario, (e,)) for e in evaluations]
     if "baseline" in phases:
@@ -68,31 +53,6 @@ class Summary:
     skipped: int = 0
     rows: int = 0
     failures: list[str] = field(default_factory=list)
-
-
-_progress_queue: Any = None
-_actors_on = "process"  # where a training's actors run: "process" (this machine) or "ray"
-
-
-def init_worker(progress_queue: Any, actors_on: str = "process") -> None:
-    global _progress_queue, _actors_on
-    _progress_queue, _actors_on = progress_queue, actors_on
-
-
-def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, Any] | None]:
-    """Run one job in this process; returns one result per episode (None where skipped)."""
-
-    def progress(episode: int, t: float | None) -> None:
-        if _progress_queue is not None:
-            _progress_queue.put((job.phase, job.scenario, episode, t))
-
-    if job.phase == "train":
-        with open_actors(_actors_on, profile.train.actors, _progress_queue) as actors:
-            return train_scenario(profile, lake, run, job.scenario, progress, actors)
-    return [
-        evaluation_episode(profile, lake, run, job.phase, job.scenario, episode, progress)
-        for episode in job.episodes
-    ]
 
 
 def run_sweep(

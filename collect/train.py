@@ -1,67 +1,65 @@
-"""The loops: a scenario's DQN training, and its baseline and evaluation episodes, into the lake.
+"""The built-in agents' one loop, and everything that runs it: training, re-simulation for a
+resume, evaluation, the comparators and the baseline.
 
-Training a scenario is one job, read top to bottom in `train_scenario`, in rounds of
-`train.actors` = K episodes. K = 1 is the paper's serial protocol (`train_episode`): per episode
-one seeding block, the epsilon and learning-rate schedules, then the simulation's steps, each of
-which observes the AVs' states and rewards, `store`s the AVs' transitions in the shared buffer,
-chooses their actions (`act`, epsilon-greedy) and makes a TD `update`. With K > 1 a round
-(`train_round`) is K episodes played at once by K actors (`collect.actors`, one simulation per
-process) with the same weights and each its own seed, then the learner's part of each in episode
-order (`learn`: its transitions into the buffer step by step, an update every `train_every_steps`
-decisions, as the serial loop makes them, minibatches from the episode's `learner_rng`), then the
-checkpoint, then the commits. The first `warmup_episodes` act at random and make no updates
-(their transitions fill the buffer).
+`run_loop` is the paper's algorithm in the order of CleanRL's `dqn.py`: for every control step
+of K environments stepped together (`collect.vector`), each AV acts (epsilon-greedy with the
+shared network, or by a scripted policy), the environments step, each network stores its AVs'
+transitions (s_t, a_t, r_{t+1}, s_{t+1}) in its replay buffer, and every `train_every_steps`
+steps it learns (one TD update per learning environment) and, every `target_sync_updates`
+updates, syncs its target network. Training, the re-simulation that refills a buffer on resume,
+evaluation, the comparators and the baseline are that loop with other policies and learners:
+
+| job | environments | policy | learners |
+| --- | --- | --- | --- |
+| training (`train_scenario`) | `train.actors` = K, recorded | epsilon-greedy | store and learn |
+| refill on resume (`refill_buffers`) | the same K, hashed | the recorded actions | store only |
+| evaluation (`evaluation_episode`) | 1, recorded | greedy (the final checkpoints) | none |
+| `keep`, `random`, `seek` | 1, recorded | scripted (`collect.fleets`) | none |
+| `baseline` | 1, recorded | none: no AV acts | none |
+
+K = 1 is the paper's serial protocol: one episode, its AVs acting with the network as it
+learns. With K > 1 a round is K training episodes played in lock step, each with its own seed
+and exploration rate, the network learning from all of them as it goes (K updates per learning
+step, the serial replay ratio). The first `warmup_episodes` act at random and make no updates.
+One seeding block per episode (`seed_episode`): SUMO and the vehicle draws from the episode's
+seed in `reset`, exploration from its generator; the minibatches from the learner's generator
+of the round's first episode (`learner_rng`).
 
 Resume equals uninterrupted. After each round the learner's small state (networks, optimiser,
 update count, transitions stored per episode) is checkpointed BEFORE the round's episodes are
 committed, the latest two kept; a committed episode is never rewritten. A training that died
-resumes at the first round not wholly committed, from the checkpoint written before that round,
-and refills the replay buffer from the lake: the committed episodes whose transitions the buffer
-still held are re-simulated with their recorded actions (SUMO is deterministic given the seed
-and the commands), which gives bit for bit the states the live loop built, and each
-re-simulation is checked against its episode's `steps_sha256`. A round's episodes depend only on
-the round's weights and their seeds, so those of a round cut short that were committed are
-played again to the same hashes (checked) and not rewritten. Every other random draw comes from
-the episode's own seed, so nothing else needs saving.
+resumes at the first round not wholly committed, from the checkpoint written before it, and
+refills each replay buffer from the lake: the committed rounds whose transitions the buffer
+still held are re-simulated with their recorded actions in lock step as they ran (SUMO is
+deterministic given the seed and the commands), which gives bit for bit the transitions the
+live loop stored, in its order, and each re-simulation is checked against its episode's
+`steps_sha256`. A round cut short is played again; its committed episodes must hash the same
+and are not rewritten.
 
-Fleets (`collect.fleets`): where the profile declares several, each network (a dqn fleet's own,
-or the one its fleets share) has its own learner, buffer and checkpoints, learns from its fleets'
-AVs only, and is updated at the same steps as the others, in declaration order, from the same
-generator; `keep` and `random` fleets act as the comparators of those names. A checkpoint is
-written per network before the commit, and a resume loads each and rebuilds each buffer.
-
-Baseline episodes run without control and evaluation episodes run the final checkpoint greedily,
-each with its evaluation seed (the same for every twin); an evaluation names its checkpoint in
-its episodes record (each network's, comma-separated, where there are several). The comparators
-`keep` (action 0 every step) and `random` (a uniformly random possible action each step, drawn
-from the episode's seeded generator) drive every AV, on the same seeds under the DQN's
-lane-change mode, with the DQN's reward recorded on their AV rows.
+Fleets (`collect.fleets`): each network (a dqn fleet's own, or the one its fleets share) has
+its own learner, buffer and checkpoints, learns from its fleets' AVs only, and is updated at
+the same steps as the others, in declaration order, from the same generator.
 """
 
 from __future__ import annotations
 
-import contextlib
-import time
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 import torch
 
-from collect.actors import Actors, ProcessActors
 from collect.checkpoint import (
     final_checkpoint,
     load_checkpoint,
+    load_named_checkpoint,
     remove_checkpoints_after,
     save_checkpoint,
 )
-from collect.dqn import Learner, QNetwork, epsilon, learning_rate, observe, q_network, update
+from collect.dqn import Learner, epsilon, learning_rate, sync_due, sync_target, update
+from collect.env import Observation, Progress
 from collect.fleets import (
-    SCRIPTED,
     FleetLearner,
     Policy,
     act,
@@ -69,125 +67,61 @@ from collect.fleets import (
     fleet_policies,
     greedy,
     new_learners,
+    scripted,
 )
 from collect.profile import Profile
-from collect.scenario import AV
 from collect.seeds import eval_seed, learner_rng, network_seed, seed_episode, train_seed
-from collect.sim import NO_ACTION, RingSim, StepState
-from collect.steps import StepRows, vehicles_table
-from lake.writer import (
-    AlreadyCommitted,
-    EpisodeWriter,
-    StepsHasher,
-    episode_file,
-    episode_record,
-    is_committed,
-    steps_sha256,
-)
+from collect.vector import Envs, open_envs
+from lake import read
+from lake.schema import COMPARATOR_PHASES
+from lake.writer import is_committed
 
-Progress = Callable[[int, float | None], None]  # (episode, simulated time, None when done)
-PROGRESS_EVERY_S = 50.0  # simulated seconds between progress reports
+CHECKPOINT_SEP = ","  # between the networks' checkpoints in an eval episode's record
 
 
 class TrainingError(RuntimeError):
     """A training that cannot resume: its replay buffer cannot be rebuilt from the lake."""
 
 
-class EpisodeSteps:
-    """The one stepping loop of every episode (training, re-simulation, actor, evaluation):
-    from the ring's first state after `reset`, each step records every vehicle's row (each full
-    record batch to `write`) and steps on. From the end of the loading period, where the AVs
-    decide, iterating yields what they see at each step, (states, possible actions, rewards),
-    and the caller answers with `act(chosen)` before the next step is simulated (`state` is
-    the ring's state at the step last yielded):
-
-        steps = EpisodeSteps(sim, state, rows, write)
-        for obs, mask, r in steps:
-            steps.act(policy(obs, mask))
-    """
-
-    def __init__(
-        self,
-        sim: RingSim,
-        state: StepState,
-        rows: StepRows,
-        write: Callable[[pa.RecordBatch], None],
-        decides: bool = True,
-        progress: Progress | None = None,
-    ) -> None:
-        self.sim, self.state, self.rows, self.write = sim, state, rows, write
-        self.decides, self.progress = decides, progress
-        self._chosen: np.ndarray | None = None
-
-    def act(self, chosen: np.ndarray) -> None:
-        """The AVs' actions at the step just yielded (one per AV, in `sim.agents` order)."""
-        self._chosen = chosen
-
-    def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        sim, rows, state = self.sim, self.rows, self.state
-        profile = sim.profile
-        cfg, ring = profile.dqn, profile.ring
-        agents = sim.agents
-        every = _progress_steps(profile)
-        while True:
-            self.state = state  # the step's state, for callers that read more of it
-            action = rewards = None
-            if self.decides and state.t >= profile.sim.loading_s:  # the AVs decide from here on
-                obs, mask, r = observe(state, agents, cfg, ring.lanes, ring.length_m)
-                self._chosen = None
-                yield obs, mask, r
-                if self._chosen is None:
-                    raise RuntimeError(f"no action for the AVs at t = {state.t:g} s: call act()")
-                action, rewards = per_vehicle(sim.draws.n, agents, self._chosen, r)
-            rows.append(state, action, rewards)
-            if rows.full:
-                self.write(rows.take())
-            if self.progress is not None and sim.k % every == 0:
-                self.progress(rows.episode, state.t)
-            if sim.done:
-                break
-            state = sim.step(action)
-        if rows.used:
-            self.write(rows.take())
-
-
-def train_scenario(
-    profile: Profile,
-    lake: Path,
-    run: str,
-    scenario: str,
-    progress: Progress | None = None,
-    actors: Actors | None = None,
-) -> list[dict[str, Any] | None]:
-    """Train (or resume training) one scenario in rounds of `train.actors` episodes; one result
-    per episode, None where committed. With more than one actor and no `actors` given, the
-    round's episodes run in processes of this machine (`ProcessActors`)."""
-    cfg, n, k = profile.dqn, profile.train.episodes, profile.train.actors
-    torch.set_num_threads(cfg.torch_threads)
-    nets = new_learners(profile, scenario)  # one per network of the fleets
-    start = 0
-    while start < n and is_committed(lake, run, "train", scenario, start):
-        start += 1
-    if start == n:
-        return [None] * n
-    start -= start % k  # a round is the unit of resume: one cut short is played again
-    if start > 0:  # resume: the learners as they were after `start` episodes, buffers from the lake
-        for net in nets:
-            net.stored = load_checkpoint(lake, run, scenario, start, net.learner, net.key)
-        refill_buffers(profile, lake, run, scenario, nets)
-    for net in nets:  # written, but not their round
-        remove_checkpoints_after(lake, run, scenario, start, net.key)
-    results: list[dict[str, Any] | None] = [None] * start
-
-    if k == 1:  # the paper's serial protocol: the AVs act with the networks as they learn
-        for e in range(start, n):
-            results.append(train_episode(profile, lake, run, scenario, e, nets, progress))
-        return results
-    with contextlib.nullcontext(actors) if actors else ProcessActors(k) as actors:
-        for first in range(start, n, k):  # a round: k episodes played at once, then learnt
-            episodes = range(first, min(first + k, n))
-            results += train_round(profile, lake, run, scenario, episodes, nets, actors, progress)
-    return results
+def run_loop(
+    envs: Envs,
+    seeds: list[int],
+    episodes: list[int],
+    policies: list[Sequence[Policy]],
+    nets: Sequence[FleetLearner] = (),
+    cfg: Any = None,
+    learning: int = 0,
+    record: bool = True,
+) -> tuple[list[list[int]], list[float]]:
+    """One episode in each of len(seeds) environments, stepped together: env k's AVs act by
+    `policies[k]` (one per fleet, or one for every AV), each network in `nets` stores its AVs'
+    transitions and, with `learning` > 0, makes `learning` TD updates (`cfg`, the profile's
+    `[dqn]`) every `train_every_steps` steps. Returns the transitions each network stored per
+    environment, and the TD losses."""
+    rngs = [seed_episode(seed) for seed in seeds]  # the seeding block, one per episode
+    minibatches = learner_rng(seeds[0])
+    obs = envs.reset(seeds, episodes, record)
+    stored = [[0] * len(seeds) for _ in nets]
+    losses: list[float] = []
+    steps = 0
+    while not obs[0].truncated:
+        actions = [act(p, o, rng) for p, o, rng in zip(policies, obs, rngs, strict=True)]  # act
+        nxt = envs.step(actions)  # step
+        for j, net in enumerate(nets):  # store
+            for k, (o, a, n) in enumerate(zip(obs, actions, nxt, strict=True)):
+                stored[j][k] += net.store(o, a, n)
+        steps += 1
+        if learning and steps % cfg.train_every_steps == 0:
+            for _ in range(learning):
+                for net in nets:
+                    loss = update(net.learner, net.buffer, cfg, minibatches)  # learn
+                    if loss is None:
+                        continue
+                    losses.append(loss)
+                    if sync_due(net.learner, cfg):
+                        sync_target(net.learner)  # sync
+        obs = nxt
+    return stored, losses
 
 
 def exploration(profile: Profile, episode: int) -> tuple[bool, float, float]:
@@ -200,100 +134,42 @@ def exploration(profile: Profile, episode: int) -> tuple[bool, float, float]:
     return warm, eps, lr
 
 
-def train_episode(
+def train_scenario(
     profile: Profile,
     lake: Path,
     run: str,
     scenario: str,
-    e: int,
-    nets: list[FleetLearner],
-    progress: Progress | None,
-) -> dict[str, Any] | None:
-    """One episode of the serial protocol (`train.actors` = 1): each step observes, stores
-    (each network its fleets' transitions), acts (each fleet by its policy) and updates (each
-    network); then the checkpoints, then the commit. The result, None if committed."""
-    cfg = profile.dqn
-    warm, eps, lr = exploration(profile, e)
-    for net in nets:
-        net.learner.set_learning_rate(lr)
-    policies = fleet_policies(profile, {n.network: greedy(n.learner.online, eps) for n in nets})
-    # seeding: SUMO and the vehicle draws from the seed in reset, all else from rng
-    seed = train_seed(profile, e)
-    rng = seed_episode(seed)
-    wall0 = time.perf_counter()
-    sim = RingSim(profile, scenario, profile.train.sim_s, controlled=True)
-    writer = EpisodeWriter(lake, run, "train", scenario, e, profile.lake.compression_level)
-    with sim, writer:
-        state = sim.reset(seed)
-        agents = sim.agents
-        av_fleet = sim.draws.fleet[agents]
-        mine = [net.rows(profile, av_fleet) for net in nets]  # each network's AV rows
-        rows = StepRows(sim.draws.cls, e, profile.lake.row_group_rows)
-        prev_obs = prev_action = None
-        losses: list[float] = []
-        total_reward, decisions = 0.0, 0
-        stored_now = [0] * len(nets)
-        steps = EpisodeSteps(sim, state, rows, writer.write_steps, True, progress)
-        for obs, mask, r in steps:
-            total_reward += float(r.sum())
-            if prev_obs is not None:  # store (s_{t-1}, a_{t-1}, r_t, s_t)
-                for j, (net, m) in enumerate(zip(nets, mine, strict=True)):
-                    net.buffer.add(prev_obs[m], prev_action[m], r[m], obs[m], mask[m])
-                    stored_now[j] += len(m)
-            chosen = act(policies, av_fleet, obs, mask, rng)  # act
-            steps.act(chosen)
-            prev_obs, prev_action = obs, chosen.astype(np.int64)
-            decisions += 1
-            if not warm and decisions % cfg.train_every_steps == 0:
-                for net in nets:
-                    loss = update(net.learner, net.buffer, cfg, rng)  # update
-                    if loss is not None:
-                        losses.append(loss)
-        for net, now in zip(nets, stored_now, strict=True):  # before the commit
-            net.stored.append(now)
-            save_checkpoint(lake, run, scenario, e + 1, net.learner, net.stored, net.key)
-        record = _record(profile, "train", sim, seed, rows, wall0) | {
-            "total_reward": total_reward,
-            "mean_loss": float(np.mean(losses)) if losses else None,
-            "epsilon": eps,
-            "learning_rate": None if warm else lr,
-        }
-        try:
-            writer.commit(vehicles_table(sim.draws, sim.ids, e), record)
-        except AlreadyCommitted:  # a retried job's first attempt committed it: the same episode
-            result = None
-        else:
-            result = {"rows": writer.rows, "wall_s": record["wall_s"]}
-    if progress is not None:
-        progress(e, None)
-    return result
-
-
-@dataclass(frozen=True)
-class Act:
-    """What an actor needs to play a training episode of a round (`play_training_episode`)."""
-
-    profile: Profile
-    scenario: str
-    episode: int
-    weights: dict[str, dict[str, np.ndarray]]  # each network's online weights at the round's start
-    epsilon: float
-
-
-@dataclass
-class Played:
-    """An actor's training episode: its lake rows, and per decision step the AVs' states,
-    possible actions, rewards and chosen actions, for the learner."""
-
-    episode: int
-    batches: list[pa.RecordBatch]
-    vehicles: pa.Table
-    record: dict[str, Any]
-    obs: np.ndarray  # float32 [decisions, AVs, state_size]
-    mask: np.ndarray  # bool [decisions, AVs, 3]
-    reward: np.ndarray  # float64 [decisions, AVs]
-    action: np.ndarray  # int8 [decisions, AVs]
-    av_fleet: np.ndarray  # int8 [AVs], each AV's fleet code
+    progress: Progress | None = None,
+    envs_on: str = "process",
+    progress_queue: Any = None,
+) -> list[dict[str, Any] | None]:
+    """Train (or resume training) one scenario in rounds of `train.actors` episodes; one result
+    per episode, None where committed. With K > 1 actors, their environments live in processes
+    of this machine (`envs_on` "process") or in Ray actors ("ray")."""
+    n, k = profile.train.episodes, profile.train.actors
+    torch.set_num_threads(profile.dqn.torch_threads)
+    nets = new_learners(profile, scenario)  # one per network of the fleets
+    start = 0
+    while start < n and is_committed(lake, run, "train", scenario, start):
+        start += 1
+    if start == n:
+        return [None] * n
+    start -= start % k  # a round is the unit of resume: one cut short is played again
+    results: list[dict[str, Any] | None] = [None] * start
+    envs = open_envs(profile, scenario, "train", lake, run, k, envs_on, progress, progress_queue)
+    with envs:
+        if start > 0:  # resume: the learners after `start` episodes, their buffers from the lake
+            for net in nets:
+                net.stored = load_checkpoint(lake, run, scenario, start, net.learner, net.key)
+            refill_buffers(profile, lake, run, scenario, nets, envs)
+        for net in nets:  # written, but not their round
+            remove_checkpoints_after(lake, run, scenario, start, net.key)
+        for first in range(start, n, k):
+            episodes = list(range(first, min(first + k, n)))
+            results += train_round(profile, lake, run, scenario, episodes, nets, envs)
+            for e in episodes if progress is not None else ():
+                progress(e, None)
+    return results
 
 
 def train_round(
@@ -301,159 +177,68 @@ def train_round(
     lake: Path,
     run: str,
     scenario: str,
-    episodes: range,
+    episodes: list[int],
     nets: list[FleetLearner],
-    actors: Actors,
-    progress: Progress | None,
+    envs: Envs,
 ) -> list[dict[str, Any] | None]:
-    """One round of `train.actors` episodes: played at once by the actors with the round's
-    weights, then the learner's updates for them in episode order, the checkpoint, and the
-    commits (an episode committed before a kill is played again, checked, not rewritten)."""
-    weights = {net.network: _weights(net.learner.online) for net in nets}
-    acts = [Act(profile, scenario, e, weights, exploration(profile, e)[1]) for e in episodes]
-    played = actors.play(acts)
-    for episode in played:  # in episode order
-        learn(profile, nets, episode)
-    for net in nets:  # before the commits
-        save_checkpoint(lake, run, scenario, episodes.stop, net.learner, net.stored, net.key)
-    results = []
-    for episode in played:
-        results.append(commit_played(profile, lake, run, scenario, episode))
-        if progress is not None:
-            progress(episode.episode, None)
-    return results
-
-
-def _weights(online: QNetwork) -> dict[str, np.ndarray]:
-    return {k: v.detach().numpy().copy() for k, v in online.state_dict().items()}
-
-
-def play_training_episode(job: Act, progress: Progress | None = None) -> Played:
-    """An actor's training episode: the AVs act epsilon-greedily with the round's weights (no
-    update), from the episode's seed as in the serial protocol; nothing is written."""
-    profile, e = job.profile, job.episode
-    cfg = profile.dqn
-    torch.set_num_threads(cfg.torch_threads)
-    networks = {}
-    for network, weights in job.weights.items():
-        online = q_network(cfg)
-        online.load_state_dict({k: torch.tensor(v) for k, v in weights.items()})
-        networks[network] = greedy(online, job.epsilon)
-    policies = fleet_policies(profile, networks)
-    seed = train_seed(profile, e)
-    rng = seed_episode(seed)
-    wall0 = time.perf_counter()
-    sim = RingSim(profile, job.scenario, profile.train.sim_s, controlled=True)
-    batches: list[pa.RecordBatch] = []
-    seen: list[tuple[np.ndarray, ...]] = []  # (states, possible actions, rewards, actions)
-    with sim:
-        state = sim.reset(seed)
-        agents = sim.agents
-        av_fleet = sim.draws.fleet[agents]
-        rows = StepRows(sim.draws.cls, e, profile.lake.row_group_rows)
-        steps = EpisodeSteps(sim, state, rows, batches.append, True, progress)
-        for obs, mask, r in steps:
-            chosen = act(policies, av_fleet, obs, mask, rng)  # act
-            steps.act(chosen)
-            seen.append((obs, mask, r, chosen))
-    obs, mask, reward, action = (np.stack(part) for part in zip(*seen, strict=True))
-    record = _record(profile, "train", sim, seed, rows, wall0) | {
-        "total_reward": float(reward.sum()),
-        "epsilon": job.epsilon,
-    }
-    vehicles = vehicles_table(sim.draws, sim.ids, e)
-    return Played(e, batches, vehicles, record, obs, mask, reward, action, av_fleet)
-
-
-def learn(profile: Profile, nets: list[FleetLearner], played: Played) -> None:
-    """The learners' part of an actor's episode: each network's transitions (its fleets' AVs)
-    into its buffer step by step, an update of each every `train_every_steps` decisions as the
-    serial loop makes them, minibatches from the episode's learner generator (`learner_rng`).
-    Sets the record's learning columns and appends the transitions each network stored."""
-    cfg, e = profile.dqn, played.episode
-    warm, _, lr = exploration(profile, e)
+    """One round: its episodes played and learnt from (`run_loop`), then each network's
+    checkpoint, then the commits."""
+    schedules = [exploration(profile, e) for e in episodes]
+    lr = schedules[0][2]  # the round's updates run at its first episode's learning rate
     for net in nets:
         net.learner.set_learning_rate(lr)
-    rng = learner_rng(train_seed(profile, e))
-    wall0 = time.perf_counter()
-    obs, mask, reward, action = played.obs, played.mask, played.reward, played.action
-    mine = [net.rows(profile, played.av_fleet) for net in nets]
-    losses: list[float] = []
-    for d in range(len(obs)):
-        if d > 0:  # store (s_{t-1}, a_{t-1}, r_t, s_t)
-            for net, m in zip(nets, mine, strict=True):
-                a = action[d - 1][m].astype(np.int64)
-                net.buffer.add(obs[d - 1][m], a, reward[d][m], obs[d][m], mask[d][m])
-        if not warm and (d + 1) % cfg.train_every_steps == 0:
-            for net in nets:
-                loss = update(net.learner, net.buffer, cfg, rng)  # update
-                if loss is not None:
-                    losses.append(loss)
-    played.record |= {
-        "mean_loss": float(np.mean(losses)) if losses else None,
-        "learning_rate": None if warm else lr,
-        "wall_s": played.record["wall_s"] + time.perf_counter() - wall0,
-    }
-    for net, m in zip(nets, mine, strict=True):
-        net.stored.append((len(obs) - 1) * len(m) if len(obs) else 0)
-
-
-def commit_played(
-    profile: Profile, lake: Path, run: str, scenario: str, played: Played
-) -> dict[str, Any] | None:
-    """Commit an actor's episode; one committed before (a redone round) must hash the same."""
-    e = played.episode
-    if is_committed(lake, run, "train", scenario, e):
-        recorded = episode_record(lake, run, "train", scenario, e)["steps_sha256"]
-        if steps_sha256(played.batches) != recorded:
-            raise TrainingError(
-                f"train {scenario} episode {e}: played again in its round, its steps differ "
-                "from the lake's; the training cannot resume"
-            )
-        return None
-    level = profile.lake.compression_level
-    with EpisodeWriter(lake, run, "train", scenario, e, level) as writer:
-        for batch in played.batches:
-            writer.write_steps(batch)
-        try:
-            writer.commit(played.vehicles, played.record)
-        except AlreadyCommitted:  # a retried job's first attempt committed it: the same episode
-            return None
-    return {"rows": writer.rows, "wall_s": played.record["wall_s"]}
-
-
-def per_vehicle(
-    n_vehicles: int, agents: np.ndarray, chosen: np.ndarray, r: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The AVs' actions and rewards spread over all vehicles (NO_ACTION and NaN for the rest)."""
-    action = np.full(n_vehicles, NO_ACTION, np.int8)
-    rewards = np.full(n_vehicles, np.nan, np.float32)
-    action[agents], rewards[agents] = chosen, r
-    return action, rewards
+    policies = [
+        fleet_policies(profile, {net.network: greedy(net.learner.online, eps) for net in nets})
+        for _, eps, _ in schedules
+    ]
+    learning = sum(not warm for warm, _, _ in schedules)  # updates per learning step
+    seeds = [train_seed(profile, e) for e in episodes]
+    stored, losses = run_loop(envs, seeds, episodes, policies, nets, profile.dqn, learning)
+    for net, counts in zip(nets, stored, strict=True):  # before the commits
+        net.stored += counts
+        save_checkpoint(lake, run, scenario, episodes[-1] + 1, net.learner, net.stored, net.key)
+    mean_loss = float(np.mean(losses)) if losses else None
+    extras = [
+        {"mean_loss": mean_loss, "epsilon": eps, "learning_rate": None if warm else lr}
+        for warm, eps, _ in schedules
+    ]
+    return envs.finish(extras)
 
 
 def refill_buffers(
-    profile: Profile, lake: Path, run: str, scenario: str, nets: list[FleetLearner]
+    profile: Profile,
+    lake: Path,
+    run: str,
+    scenario: str,
+    nets: list[FleetLearner],
+    envs: Envs,
 ) -> None:
     """Put back into each network's buffer the transitions it held after the committed training
-    episodes, each at its place in the ring, by re-simulating the newest episodes with their
-    recorded actions (their states are the live loop's, bit for bit; the steps hashes prove it)."""
-    firsts = []  # per network, the oldest episode with a transition still in its buffer
-    for net in nets:
+    rounds, each at its place in the ring buffer, by re-simulating the newest rounds with their
+    recorded actions in lock step (their transitions are the live loop's, bit for bit, in its
+    order; the steps hashes prove it)."""
+    k, trained = envs.size, len(nets[0].stored)
+    first = trained
+    for net in nets:  # the oldest episode with a transition still in some buffer
         capacity, stored = net.buffer.capacity, net.stored
-        first = len(stored)
-        while first > 0 and sum(stored[first:]) < capacity:
-            first -= 1
-        net.buffer._next = sum(stored[:first]) % capacity
-        firsts.append(first)
-    for e in range(min(firsts), len(nets[0].stored)):
-        fill = [net for net, first in zip(nets, firsts, strict=True) if first <= e]
-        resimulated, recorded = resimulate_training_episode(profile, lake, run, scenario, e, fill)
-        if resimulated != recorded:
-            raise TrainingError(
-                f"train {scenario} episode {e}: re-simulated with its recorded actions, its steps "
-                "differ from the lake's; the replay buffer cannot be rebuilt"
-            )
+        mine = len(stored)
+        while mine > 0 and sum(stored[mine:]) < capacity:
+            mine -= 1
+        first = min(first, mine)
+    first -= first % k  # whole rounds, as they ran
+    for net in nets:
+        net.buffer._next = sum(net.stored[:first]) % net.buffer.capacity
+    for start in range(first, trained, k):
+        episodes = list(range(start, min(start + k, trained)))
+        seeds = [train_seed(profile, e) for e in episodes]
+        policies = [(recorded(lake, run, "train", scenario, e, profile),) for e in episodes]
+        run_loop(envs, seeds, episodes, policies, nets, record=False)
+        for e, digest in zip(episodes, envs.finish([{}] * len(episodes)), strict=True):
+            if digest != read.record(lake, run, "train", scenario, e)["steps_sha256"]:
+                raise TrainingError(
+                    f"train {scenario} episode {e}: re-simulated with its recorded actions, its "
+                    "steps differ from the lake's; the replay buffer cannot be rebuilt"
+                )
     for net in nets:
         capacity, total = net.buffer.capacity, sum(net.stored)
         if net.buffer._next != total % capacity:
@@ -461,48 +246,65 @@ def refill_buffers(
         net.buffer.size = min(total, capacity)
 
 
+def recorded(
+    lake: Path, run: str, phase: str, scenario: str, episode: int, profile: Profile
+) -> Policy:
+    """The policy that replays a committed episode's recorded actions (the row of step t holds
+    the action chosen at t)."""
+    n_vehicles = read.record(lake, run, phase, scenario, episode)["n_vehicles"]
+    actions = read.actions(lake, run, phase, scenario, episode, n_vehicles)
+    step_s = profile.sim.step_s
+
+    def replay(obs: Observation, rows: Any, rng: np.random.Generator) -> np.ndarray:
+        return actions[round(obs.t / step_s) - 1][obs.veh][rows]
+
+    return replay
+
+
 def resimulate_training_episode(
+    profile: Profile, lake: Path, run: str, scenario: str, episode: int
+) -> tuple[str, str]:
+    """Re-simulate a committed training episode alone with its recorded actions; (steps hash
+    re-simulated, recorded). The learner's part is not in it: the transitions it stores depend
+    on nothing but the actions, and the actions are the lake's."""
+    seed = train_seed(profile, episode)
+    policy = recorded(lake, run, "train", scenario, episode, profile)
+    with open_envs(profile, scenario, "train", lake, run) as envs:
+        run_loop(envs, [seed], [episode], [(policy,)], record=False)
+        (digest,) = envs.finish([{}])
+    return digest, read.record(lake, run, "train", scenario, episode)["steps_sha256"]
+
+
+def phase_policies(
     profile: Profile,
     lake: Path,
     run: str,
+    phase: str,
     scenario: str,
-    episode: int,
-    fill: Sequence[FleetLearner] = (),
-) -> tuple[str, str]:
-    """Re-simulate a committed training episode with its recorded actions, storing its
-    transitions in the buffers of the networks `fill`; (steps hash re-simulated, recorded)."""
-    seed = train_seed(profile, episode)
-    sim = RingSim(profile, scenario, profile.train.sim_s, controlled=True)
-    hasher = StepsHasher()
-    with sim:
-        state = sim.reset(seed)
-        agents = sim.agents
-        mine = [net.rows(profile, sim.draws.fleet[agents]) for net in fill]
-        actions, recorded = recorded_actions(lake, run, "train", scenario, episode, sim.draws.n)
-        rows = StepRows(sim.draws.cls, episode, profile.lake.row_group_rows)
-        prev_obs = prev_action = None
-        first_k = sim.k  # the step of the first recorded state: row 0 of `actions`
-        steps = EpisodeSteps(sim, state, rows, hasher.update)
-        for obs, mask, r in steps:
-            if prev_obs is not None:
-                for net, m in zip(fill, mine, strict=True):
-                    net.buffer.add(prev_obs[m], prev_action[m], r[m], obs[m], mask[m])
-            chosen = actions[sim.k - first_k][agents]
-            steps.act(chosen)
-            prev_obs, prev_action = obs, chosen.astype(np.int64)
-    return hasher.hexdigest(), recorded
-
-
-def recorded_actions(
-    lake: Path, run: str, phase: str, scenario: str, episode: int, n_vehicles: int
-) -> tuple[np.ndarray, str]:
-    """(actions [steps, vehicles] int8, NO_ACTION where null; steps_sha256) of an episode."""
-    record = pq.read_table(episode_file(lake, "episodes", run, phase, scenario, episode))
-    steps = episode_file(lake, "steps", run, phase, scenario, episode)
-    action = pq.read_table(steps, columns=["action"])["action"].fill_null(NO_ACTION)
-    # rows are written step by step, vehicle by vehicle
-    matrix = action.to_numpy().astype(np.int8).reshape(-1, n_vehicles)
-    return matrix, record["steps_sha256"][0].as_py()
+    checkpoints: str | None = None,
+) -> tuple[tuple[Policy, ...], dict[str, Any]]:
+    """The policies of a baseline, evaluation or comparator episode, and the record columns
+    that say so: `eval` drives by each network's final checkpoint, greedily (or those named in
+    `checkpoints`, as an evaluation record names them); the comparators by their scripted
+    policy; the baseline by none (its AVs never act)."""
+    if phase in COMPARATOR_PHASES:
+        return (scripted(profile)[phase],), {}
+    if phase != "eval":
+        return (), {}
+    networks, names = {}, []
+    named = checkpoints.split(CHECKPOINT_SEP) if checkpoints else [None] * len(profile.networks())
+    for network, name in zip(profile.networks(), named, strict=True):
+        key = fleet_key(profile, network)
+        learner = Learner.new(profile.dqn, profile.control.state_size,
+                              network_seed(profile, scenario, key))  # fmt: skip
+        if name is None:
+            name = final_checkpoint(lake, run, scenario, profile.train.episodes, learner, key)
+        else:
+            load_named_checkpoint(lake, name, learner)
+        names.append(name)
+        networks[network] = greedy(learner.online)
+    extras = {"epsilon": 0.0, "checkpoint": CHECKPOINT_SEP.join(names)}
+    return fleet_policies(profile, networks), extras
 
 
 def evaluation_episode(
@@ -515,100 +317,26 @@ def evaluation_episode(
     progress: Progress | None = None,
 ) -> dict[str, Any] | None:
     """One baseline (no control), evaluation (the final checkpoint, greedy) or comparator
-    (`keep`, `random`) episode with its evaluation seed; None if it is already committed."""
+    episode with its evaluation seed; None if it is already committed."""
     if is_committed(lake, run, phase, scenario, episode):
         return None
-    policies, name = None, None
-    if phase in COMPARATORS:
-        policies = (COMPARATORS[phase],)
-    if phase == "eval":
-        networks, names = {}, []
-        for network in profile.networks():
-            key = fleet_key(profile, network)
-            learner = Learner.new(profile.dqn, network_seed(profile, scenario, key))
-            names.append(
-                final_checkpoint(lake, run, scenario, profile.train.episodes, learner, key)
-            )
-            networks[network] = greedy(learner.online)
-        policies, name = fleet_policies(profile, networks), CHECKPOINT_SEP.join(names)
+    torch.set_num_threads(profile.dqn.torch_threads)
+    policies, extras = phase_policies(profile, lake, run, phase, scenario)
     seed = eval_seed(profile, episode)
-    wall0 = time.perf_counter()
-    level = profile.lake.compression_level
-    with EpisodeWriter(lake, run, phase, scenario, episode, level) as writer:
-        sim, rows, total_reward = play_evaluation(
-            profile, scenario, episode, seed, policies, writer.write_steps, progress
-        )
-        record = _record(profile, phase, sim, seed, rows, wall0)
-        if policies is not None:
-            record["total_reward"] = total_reward
-        if phase == "eval":
-            record |= {"epsilon": 0.0, "checkpoint": name}
-        try:
-            writer.commit(vehicles_table(sim.draws, sim.ids, episode), record)
-        except AlreadyCommitted:  # another writer of the same episode was first: skip it
-            return None
+    with open_envs(profile, scenario, phase, lake, run, progress=progress) as envs:
+        run_loop(envs, [seed], [episode], [policies])
+        (result,) = envs.finish([extras])
     if progress is not None:
         progress(episode, None)
-    return {"rows": writer.rows, "wall_s": record["wall_s"]}
+    return result
 
 
-# The phases whose AV policy needs no training: the comparators of the trained DQN, which drive
-# every AV whatever its fleet.
-COMPARATORS: dict[str, Policy] = SCRIPTED
-CHECKPOINT_SEP = ","  # between the networks' checkpoints in an eval episode's record
-
-
-def play_evaluation(
-    profile: Profile,
-    scenario: str,
-    episode: int,
-    seed: int,
-    policies: Sequence[Policy] | None,
-    write: Callable[[pa.RecordBatch], None],
-    progress: Progress | None = None,
-) -> tuple[RingSim, StepRows, float]:
-    """Simulate an evaluation-seed episode: the AVs act from the loading period on by
-    `policies` (one for every AV, as the comparators `keep` and `random`, or one per fleet,
-    `fleet_policies`: the greedy DQN of each network in `eval`), or not at all (None: the
-    baseline twin). Each record batch of steps goes to `write`; (simulation, rows, total AV
-    reward)."""
-    cfg = profile.dqn
-    torch.set_num_threads(cfg.torch_threads)
-    rng = seed_episode(seed)
-    sim = RingSim(profile, scenario, profile.sim.sim_s, controlled=policies is not None)
-    with sim:
-        state = sim.reset(seed)
-        agents = sim.agents
-        av_fleet = sim.draws.fleet[agents]
-        rows = StepRows(sim.draws.cls, episode, profile.lake.row_group_rows)
-        total_reward = 0.0
-        decides = policies is not None
-        steps = EpisodeSteps(sim, state, rows, write, decides, progress)
-        for obs, mask, r in steps:
-            total_reward += float(r.sum())
-            steps.act(act(policies, av_fleet, obs, mask, rng))  # act
-    return sim, rows, total_reward
-
-
-def _progress_steps(profile: Profile) -> int:
-    return max(1, round(PROGRESS_EVERY_S / profile.sim.step_s))
-
-
-def _record(
-    profile: Profile, phase: str, sim: RingSim, seed: int, rows: StepRows, wall0: float
-) -> dict[str, Any]:
-    """The episodes record's columns that every phase has (learning columns null)."""
-    return {
-        "seed": seed,
-        "sim_s": profile.episode_s(phase),
-        "step_s": profile.sim.step_s,
-        "n_vehicles": sim.draws.n,
-        "n_av": int((sim.draws.cls == AV).sum()),
-        "lane_changes": rows.lane_changes,
-        "wall_s": time.perf_counter() - wall0,
-        "total_reward": None,
-        "mean_loss": None,
-        "epsilon": None,
-        "learning_rate": None,
-        "checkpoint": None,
-    }
+def hash_episode(
+    profile: Profile, lake: Path, run: str, phase: str, scenario: str, episode: int,
+    seed: int, policies: Sequence[Policy],
+) -> str:  # fmt: skip
+    """The steps hash of an episode played again with `policies`, nothing written."""
+    with open_envs(profile, scenario, phase, lake, run) as envs:
+        run_loop(envs, [seed], [episode], [policies], record=False)
+        (digest,) = envs.finish([{}])
+    return digest

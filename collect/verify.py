@@ -2,10 +2,11 @@
 
 Everything an episode depends on is in the lake: the run's profile snapshot (`run.json`), the
 episode's seed (its `episodes` record) and its actions (its `steps`). A baseline episode is
-re-simulated as it ran, an evaluation episode with the checkpoint it names, greedily (so the
-policy is checked too), a comparator (`keep`, `random`) with its policy and seed, and a
+re-simulated as it ran, an evaluation episode with the checkpoints it names, greedily (so the
+policy is checked too), a comparator (`keep`, `random`, `seek`) with its policy and seed, and a
 training episode with its recorded actions (the network that chose them has moved on), which
-checks the simulation and the rewards.
+checks the simulation and the rewards. Each is the built-in loop (`collect.train.run_loop`)
+with nothing written.
 """
 
 from __future__ import annotations
@@ -14,18 +15,10 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
-
-from collect.dqn import q_network
-from collect.fleets import fleet_policies, greedy
 from collect.profile import profile_from_dict
-from collect.train import (
-    CHECKPOINT_SEP,
-    COMPARATORS,
-    play_evaluation,
-    resimulate_training_episode,
-)
-from lake.writer import StepsHasher, episode_record, run_json_path
+from collect.train import hash_episode, phase_policies, resimulate_training_episode
+from lake import read
+from lake.writer import run_json_path
 
 
 class VerifyError(ValueError):
@@ -43,7 +36,7 @@ class Verdict:
 
 
 def verify_episode(lake: Path, run: str, phase: str, scenario: str, episode: int) -> Verdict:
-    record = episode_record(lake, run, phase, scenario, episode)
+    record = read.record(lake, run, phase, scenario, episode)
     if record is None:
         raise VerifyError(f"{phase} {scenario} episode {episode} of run {run!r}: not committed")
     run_json = run_json_path(lake, run)
@@ -53,15 +46,6 @@ def verify_episode(lake: Path, run: str, phase: str, scenario: str, episode: int
     if phase == "train":
         resimulated, recorded = resimulate_training_episode(profile, lake, run, scenario, episode)
         return Verdict(recorded, resimulated)
-    policies = (COMPARATORS[phase],) if phase in COMPARATORS else None
-    if phase == "eval":  # the networks' checkpoints the record names, in the profile's order
-        networks = {}
-        names = record["checkpoint"].split(CHECKPOINT_SEP)
-        for network, name in zip(profile.networks(), names, strict=True):
-            online = q_network(profile.dqn)
-            online.load_state_dict(torch.load(Path(lake) / name, weights_only=False)["online"])
-            networks[network] = greedy(online)
-        policies = fleet_policies(profile, networks)
-    hasher = StepsHasher()
-    play_evaluation(profile, scenario, episode, record["seed"], policies, hasher.update)
-    return Verdict(record["steps_sha256"], hasher.hexdigest())
+    policies, _ = phase_policies(profile, lake, run, phase, scenario, record["checkpoint"])
+    digest = hash_episode(profile, lake, run, phase, scenario, episode, record["seed"], policies)
+    return Verdict(record["steps_sha256"], digest)

@@ -9,7 +9,9 @@ import pyarrow as pa
 from lake.layout import NETWORK_FILE, PARTITION_KEYS, TABLES, lake_root
 
 CLASSES = ("AV", "HV")  # the dictionary of `cls`, in this order (codes 0 and 1)
-PHASES = ("baseline", "train", "eval", "keep", "random")
+PHASES = ("baseline", "train", "eval", "keep", "random", "seek")
+# the phases whose AVs drive by a policy that needs no training (the DQN's comparators)
+COMPARATOR_PHASES = ("keep", "random", "seek")
 
 CLS_TYPE = pa.dictionary(pa.int8(), pa.string())
 FLEET_TYPE = pa.dictionary(pa.int8(), pa.string())  # a run's fleet names
@@ -144,7 +146,8 @@ COLUMNS: dict[str, dict[str, Column]] = {
         "could_left": Column(
             "",
             "whether left was a possible action at t: a lane exists to the left and, with "
-            "dqn.mask_unsafe_changes, SUMO would carry the change out (vehicle.couldChangeLane); "
+            "control.mask_unsafe_changes, SUMO would carry the change out "
+            "(vehicle.couldChangeLane); "
             "null where no policy acts",
         ),
         "could_right": Column(
@@ -256,7 +259,8 @@ def duckdb_type(t: pa.DataType) -> str:
 
 
 __all__ = [
-    "CLASSES", "COLUMNS", "DUCKDB_TYPES", "EPISODES", "NETWORK_FILE", "PARTITION_KEYS",
-    "PARTITIONS", "PHASES", "RUNS", "SCHEMAS", "STEPS", "TABLES", "VEHICLES", "Column",
+    "CLASSES", "COLUMNS", "COMPARATOR_PHASES", "DUCKDB_TYPES", "EPISODES", "NETWORK_FILE",
+    "PARTITION_KEYS", "PARTITIONS", "PHASES", "RUNS", "SCHEMAS", "STEPS", "TABLES", "VEHICLES",
+    "Column",
     "duckdb_type", "lake_root",
 ]  # fmt: skip

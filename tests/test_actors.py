@@ -1,9 +1,11 @@
-"""`train.actors = K`: K simulations of one scenario feed one learner in synchronous rounds.
+"""`train.actors = K`: K environments of one scenario stepped together feed one learner.
 
-K = 1 is the paper's serial protocol, unchanged: the smoke lake's training episodes equal, hash
-for hash, a serial loop written here from the protocol itself (each step: observe, store, act
-with the network as it learns, update from the episode's generator). K = 2 gives the same lake
-whatever the number of workers, and a round cut short resumes to the uninterrupted hashes.
+K = 1 is the paper's serial protocol: the smoke lake's training episodes equal, hash for hash, a
+serial loop written here from the protocol itself on the bare simulation (each control step:
+act with the network as it learns, step, store the transition, a TD update every
+`train_every_steps` steps from the round's learner generator, the target synced every
+`target_sync_updates` updates). K = 2 gives the same lake whatever the number of workers, and a
+round cut short resumes to the uninterrupted hashes.
 """
 
 from __future__ import annotations
@@ -24,22 +26,12 @@ import torch
 from conftest import ROOT, run_cli
 
 from collect.checkpoint import checkpoints
-from collect.dqn import (
-    Learner,
-    ReplayBuffer,
-    build_states,
-    encode_states,
-    epsilon,
-    epsilon_greedy,
-    learning_rate,
-    neighbour_slots,
-    observe,
-    random_valid,
-)
+from collect.dqn import Learner, ReplayBuffer, epsilon, epsilon_greedy, learning_rate
 from collect.dqn import update as td_step
+from collect.mdp import build_states, encode_states, neighbour_slots, observe, random_valid
 from collect.profile import load_profile
-from collect.seeds import network_seed, seed_episode, train_seed
-from collect.sim import NO_ACTION, RingSim
+from collect.seeds import learner_rng, network_seed, seed_episode, train_seed
+from collect.sim import ACTION_KEEP, NO_ACTION, RingSim
 from collect.steps import StepRows
 from collect.train import train_scenario
 from lake import delta
@@ -58,12 +50,19 @@ def _train_hashes(lake: Path, run: str) -> dict[tuple[str, int], str]:
     return found
 
 
+def _spread(n: int, agents: np.ndarray, chosen: np.ndarray, r: np.ndarray):
+    action = np.full(n, NO_ACTION, np.int8)
+    rewards = np.full(n, np.nan, np.float32)
+    action[agents], rewards[agents] = chosen, r
+    return action, rewards
+
+
 def serial_protocol_hashes(profile, scenario: str) -> list[str]:
     """The steps hashes of a scenario's training by the serial protocol, from its parts."""
-    cfg, ring = profile.dqn, profile.ring
+    cfg, control, ring = profile.dqn, profile.control, profile.ring
     torch.set_num_threads(cfg.torch_threads)
-    learner = Learner.new(cfg, network_seed(profile, scenario))
-    buffer = ReplayBuffer(cfg.buffer_size, cfg.state_size)
+    learner = Learner.new(cfg, control.state_size, network_seed(profile, scenario))
+    buffer = ReplayBuffer(cfg.buffer_size, control.state_size)
     hashes = []
     for e in range(profile.train.episodes):
         warm = e < profile.train.warmup_episodes
@@ -73,29 +72,32 @@ def serial_protocol_hashes(profile, scenario: str) -> list[str]:
             learning_rate(e, cfg.learning_rate, cfg.lr_decay, cfg.lr_decay_every_episodes)
         )
         rng = seed_episode(train_seed(profile, e))
+        minibatches = learner_rng(train_seed(profile, e))
         hasher = StepsHasher()
         with RingSim(profile, scenario, profile.train.sim_s, controlled=True) as sim:
             state = sim.reset(train_seed(profile, e))
+            n, agents = sim.draws.n, sim.agents
             rows = StepRows(sim.draws.cls, e, profile.lake.row_group_rows)
-            previous, decisions = None, 0
-            while True:
-                action = rewards = None
-                if state.t >= profile.sim.loading_s:
-                    obs, mask, r = observe(state, sim.agents, cfg, ring.lanes, ring.length_m)
-                    if previous is not None:
-                        buffer.add(*previous, r, obs, mask)
-                    chosen = epsilon_greedy(learner.online, obs, mask, eps, rng)
-                    previous = (obs, chosen.astype(np.int64))
-                    decisions += 1
-                    if not warm and decisions % cfg.train_every_steps == 0:
-                        td_step(learner, buffer, cfg, rng)
-                    action = np.full(sim.draws.n, NO_ACTION, np.int8)
-                    rewards = np.full(sim.draws.n, np.nan, np.float32)
-                    action[sim.agents], rewards[sim.agents] = chosen, r
+            while state.possible is None:  # loading
+                rows.append(state, None, None)
+                state = sim.step(None)
+            obs, mask, r = observe(state, agents, control, ring.lanes, ring.length_m)
+            steps = 0
+            while not sim.done:
+                chosen = epsilon_greedy(learner.online, obs, mask, eps, rng)  # act
+                action, rewards = _spread(n, agents, chosen, r)
                 rows.append(state, action, rewards)
-                if sim.done:
-                    break
-                state = sim.step(action)
+                state = sim.step(action)  # step
+                obs2, mask2, r2 = observe(state, agents, control, ring.lanes, ring.length_m)
+                buffer.add(obs, chosen.astype(np.int64), r2, obs2, mask2)  # store
+                steps += 1
+                if not warm and steps % cfg.train_every_steps == 0:
+                    loss = td_step(learner, buffer, cfg, minibatches)  # learn
+                    if loss is not None and learner.updates % cfg.target_sync_updates == 0:
+                        learner.target.load_state_dict(learner.online.state_dict())  # sync
+                obs, mask, r = obs2, mask2, r2
+            keep = np.full(len(agents), ACTION_KEEP, np.int8)  # the last row: keep
+            rows.append(state, *_spread(n, agents, keep, r))
             hasher.update(rows.take())
         hashes.append(hasher.hexdigest())
     return hashes
@@ -248,10 +250,10 @@ def test_states_from_one_sort_equal_the_all_pairs_ones_bit_for_bit() -> None:
                     action[sim.agents] = random_valid(state.possible, rng)
                 if sim.k % 10 == 0:
                     for cfg in (
-                        SMOKE.dqn,
-                        dataclasses.replace(SMOKE.dqn, state_encoding="absolute"),
-                        dataclasses.replace(SMOKE.dqn, state_size=4 + 5 * 150),
-                        dataclasses.replace(SMOKE.dqn, sensing_radius_m=30.0),
+                        SMOKE.control,
+                        dataclasses.replace(SMOKE.control, state_encoding="absolute"),
+                        dataclasses.replace(SMOKE.control, state_size=4 + 5 * 150),
+                        dataclasses.replace(SMOKE.control, sensing_radius_m=30.0),
                     ):
                         args = (state, sim.agents, cfg, SMOKE.ring.lanes, SMOKE.ring.length_m)
                         new, old = build_states(*args), all_pairs_states(*args)

@@ -89,7 +89,7 @@ def test_training_and_evaluation_seeds_are_disjoint() -> None:
 
 def test_ring_network_is_three_lanes_of_1000_m_in_four_250_m_sections(tmp_path) -> None:
     profile = Profile(name="t", scenarios=("d70_av75",))
-    net_file, _ = write_network(profile.ring, profile.vehicles, tmp_path)
+    net_file, _ = write_network(profile.ring, profile.vehicles, profile.control, tmp_path)
     net = sumolib.net.readNet(str(net_file))
     edges = [net.getEdge(e) for e in edge_ids(profile.ring)]
     assert len(net.getEdges()) == 4

@@ -63,7 +63,8 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
     """Rebuild every DQN decision's state of the episode `key` and run the checkpoint on it."""
     import torch
 
-    from collect.dqn import build_states, q_network
+    from collect.dqn import q_network
+    from collect.mdp import build_states
     from collect.profile import profile_from_dict
 
     if "," in checkpoint:  # `collect.train.CHECKPOINT_SEP`: one checkpoint per fleet's network
@@ -76,9 +77,9 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
         return Missing("episodes.checkpoint", f"{checkpoint} is not in the lake {lake}")
     (profile_json,) = con.execute("select profile from runs where run = ?", [key.run]).fetchone()
     profile = profile_from_dict(json.loads(profile_json))
-    cfg, lanes, ring_m = profile.dqn, profile.ring.lanes, profile.ring.length_m
-    torch.set_num_threads(cfg.torch_threads)  # as collection ran: small batches, one thread
-    network = q_network(cfg)
+    cfg, lanes, ring_m = profile.control, profile.ring.lanes, profile.ring.length_m
+    torch.set_num_threads(profile.dqn.torch_threads)  # as collection ran: small batches, one thread
+    network = q_network(profile.dqn, cfg.state_size)
     network.load_state_dict(torch.load(path, weights_only=False)["online"])
     network.eval()
 
