@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     torch.set_num_threads(profile.dqn.torch_threads)  # as the built-in DQN: small nets, 2 cores
     record = {"lake": args.lake, "run": args.run, "policy": POLICY}
     train_env = RingEnv(profile, args.scenario, "train", **record)
-    agent = Agent(profile.dqn.state_size)
+    agent = Agent(profile.control.state_size)
     optimizer = torch.optim.Adam(agent.parameters(), lr=args.lr, eps=1e-5)
     t0 = time.perf_counter()
     train_rewards, losses = [], []

@@ -12,15 +12,15 @@ from collect.dqn import (
     Learner,
     QNetwork,
     ReplayBuffer,
-    build_states,
     epsilon,
     learning_rate,
-    neighbour_slots,
-    reward_parts,
+    sync_due,
+    sync_target,
     td_update,
     update,
 )
-from collect.profile import Dqn
+from collect.mdp import build_states, neighbour_slots, reward_parts
+from collect.profile import Control, Dqn
 from collect.scenario import AV, HV
 from collect.sim import StepState, action_mask
 
@@ -75,7 +75,7 @@ def test_state_vector_layout_ordering_and_padding() -> None:
         [AV, AV, HV, HV, AV],
         [20, 25, 15, 18, 30],
     )
-    cfg = Dqn()
+    cfg = Control()
     out = build_states(s, np.array([0]), cfg, 3, RING_M)
     assert out.shape == (1, 200) and out.dtype == np.float32
     assert neighbour_slots(200) == 39
@@ -92,7 +92,7 @@ def test_state_vector_layout_ordering_and_padding() -> None:
 
 def test_absolute_encoding_is_the_papers_literal_one() -> None:
     s = ring_state([500.0, 520.0], [1, 2], [AV, HV], [20.0, 25.0])
-    cfg = Dqn(state_encoding="absolute")
+    cfg = Control(state_encoding="absolute")
     out = build_states(s, np.array([0]), cfg, 3, RING_M)
     assert out[0, :4].tolist() == pytest.approx([s.x_m[0], s.y_m[0], 20.0, 1.0], abs=1e-4)
     assert out[0, 4:9].tolist() == pytest.approx([s.x_m[1], s.y_m[1], 25.0, 2.0, 0.0], abs=1e-4)
@@ -102,7 +102,7 @@ def test_absolute_encoding_is_the_papers_literal_one() -> None:
 def test_a_full_neighbourhood_fills_exactly_the_slots() -> None:
     pos = [500.0] + [500.0 + 2.0 * (k + 1) for k in range(45)]
     s = ring_state(pos, [0] * 46, [AV] * 46, [10.0] * 46)
-    out = build_states(s, np.array([0]), Dqn(), 3, RING_M)
+    out = build_states(s, np.array([0]), Control(), 3, RING_M)
     ahead = out[0, 4 : 4 + 39 * 5].reshape(39, 5)[:, 0]
     assert np.all(np.diff(ahead) > 0)  # ordered by distance
     assert ahead[-1] == pytest.approx(0.78, abs=1e-4)  # the 39th nearest, 78 m ahead
@@ -118,10 +118,10 @@ def test_lanes_encoding_puts_each_neighbour_in_its_lane_and_side_slot() -> None:
         [AV, AV, HV, HV, HV, AV, AV],
         [20, 25, 15, 18, 17, 19, 30],
     )
-    cfg = Dqn(state_encoding="lanes")
+    cfg = Control(state_encoding="lanes")
     out = build_states(s, np.array([0]), cfg, 3, RING_M)
     assert out[0, :4].tolist() == pytest.approx(
-        build_states(s, np.array([0]), Dqn(), 3, RING_M)[0, :4]
+        build_states(s, np.array([0]), Control(), 3, RING_M)[0, :4]
     )
     k = neighbour_slots(200) // 10  # lane offsets -2..2, ahead and behind: 10 buckets of 3
     slots = out[0, 4 : 4 + 30 * 5].reshape(10, k, 5)
@@ -143,7 +143,7 @@ def test_lanes_encoding_puts_each_neighbour_in_its_lane_and_side_slot() -> None:
 def test_lanes_encoding_keeps_the_nearest_k_of_a_crowded_lane() -> None:
     pos = [500.0] + [500.0 + 2.0 * (k + 1) for k in range(10)]
     s = ring_state(pos, [0] * 11, [AV] * 11, [10.0] * 11)
-    out = build_states(s, np.array([0]), Dqn(state_encoding="lanes"), 3, RING_M)
+    out = build_states(s, np.array([0]), Control(state_encoding="lanes"), 3, RING_M)
     slots = out[0, 4 : 4 + 30 * 5].reshape(10, 3, 5)
     own_ahead = slots[(0 + 2) * 2, :, 0]
     assert own_ahead.tolist() == pytest.approx([0.02, 0.04, 0.06], abs=1e-5)
@@ -191,7 +191,7 @@ def test_action_mask_at_the_edge_lanes() -> None:
 
 
 def test_reward_parts_match_the_weights() -> None:
-    cfg = Dqn(w_speed=0.1, w_lane_change=1.0)
+    cfg = Control(w_speed=0.1, w_lane_change=1.0)
     parts = reward_parts(np.array([20.0, 10.0]), np.array([0, -1], np.int8), cfg)
     assert parts["speed"].tolist() == pytest.approx([2.0, 1.0])
     assert parts["lane_change"].tolist() == pytest.approx([0.0, -1.0])
@@ -217,8 +217,13 @@ def test_one_update_lowers_the_td_loss_on_a_fixed_batch() -> None:
 
 def test_target_network_changes_only_at_a_sync() -> None:
     cfg = Dqn(batch_size=8, target_sync_updates=3)
-    learner = Learner.new(cfg, seed=0)
-    buffer = ReplayBuffer(cfg.buffer_size, cfg.state_size)
+    learner = Learner.new(cfg, 200, seed=0)
+    buffer = ReplayBuffer(cfg.buffer_size, 200)
+
+    def learn() -> None:  # the loop's learn and sync lines
+        if update(learner, buffer, cfg, rng) is not None and sync_due(learner, cfg):
+            sync_target(learner)
+
     rng = np.random.default_rng(0)
     assert update(learner, buffer, cfg, rng) is None  # no minibatch yet: no update
     s = rng.standard_normal((32, 200)).astype(np.float32)
@@ -230,10 +235,10 @@ def test_target_network_changes_only_at_a_sync() -> None:
         return torch.cat([p.detach().flatten().clone() for p in learner.target.parameters()])
 
     start = target_weights()
-    update(learner, buffer, cfg, rng)
-    update(learner, buffer, cfg, rng)
+    learn()
+    learn()
     assert torch.equal(target_weights(), start)  # two updates: no sync yet
-    update(learner, buffer, cfg, rng)  # the third update syncs
+    learn()  # the third update syncs
     assert learner.updates == 3
     synced = target_weights()
     online = torch.cat([p.detach().flatten() for p in learner.online.parameters()])

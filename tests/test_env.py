@@ -18,14 +18,14 @@ from conftest import ROOT, run_cli
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test
 
-from collect.dqn import build_states, reward
+from collect.mdp import build_states, reward
 from collect.env import RingEnv, RingGymEnv, agent_name
 from collect.profile import Profile, load_profile, profile_from_dict
 from collect.scenario import AV
 from collect.seeds import eval_seed
 from collect.sim import ACTION_KEEP, ACTION_LEFT, action_mask
-from collect.train import recorded_actions
 from lake.catalog import connect
+from lake import read
 from lake.writer import episode_file, run_json_path
 from queries.relations import RELATIONS, fetch
 
@@ -51,11 +51,11 @@ def test_reset_runs_the_loading_period_and_observes_like_the_builtin_agents() ->
     profile = short()
     env = RingEnv(profile, SCENARIO)
     obs, infos = env.reset(seed=7)
-    sim, cfg, ring = env.sim, profile.dqn, profile.ring
+    sim, cfg, ring = env.sim, profile.control, profile.ring
     assert env.agents == env.possible_agents == [agent_name(k) for k in range(24)]
     assert infos["av_0"]["t"] == pytest.approx(profile.sim.loading_s, abs=1e-9)
     assert np.array_equal(sim.agents, np.flatnonzero(sim.draws.cls == AV))
-    state = env._state
+    state = env._obs.ring
     states = build_states(state, sim.agents, cfg, ring.lanes, ring.length_m)
     masks = state.possible  # the lanes' actions, less the changes SUMO would refuse
     assert (
@@ -72,7 +72,7 @@ def test_reset_runs_the_loading_period_and_observes_like_the_builtin_agents() ->
     assert np.array_equal(ring_state[:, 3] == 1.0, sim.draws.cls == AV)
     # every AV asks for the left lane: those in the leftmost lane keep theirs
     obs, rewards, terms, truncs, infos = env.step(dict.fromkeys(env.agents, ACTION_LEFT))
-    state = env._state
+    state = env._obs.ring
     expected = reward(state.speed_mps[sim.agents], state.lane_change[sim.agents], cfg)
     for k, a in enumerate(env.possible_agents):
         parts = infos[a]["reward_parts"]
@@ -90,8 +90,10 @@ def test_reset_runs_the_loading_period_and_observes_like_the_builtin_agents() ->
 
 
 def test_bad_use_is_refused_with_a_message() -> None:
-    with pytest.raises(ValueError, match="phase 'baseline'"):
-        RingEnv(short(), SCENARIO, "baseline")
+    with pytest.raises(ValueError, match="phase 'warmup'"):
+        RingEnv(short(), SCENARIO, "warmup")
+    with pytest.raises(ValueError, match="recording is for train, eval"):
+        RingEnv(short(), SCENARIO, "baseline", lake=Path("unused"), run="r", policy="p")
     with pytest.raises(ValueError, match="no AVs"):
         RingEnv(short(), "d25_av0")
     with pytest.raises(ValueError, match="run= and policy="):
@@ -127,7 +129,7 @@ def test_recorded_episodes_are_the_builtin_rows_and_every_relation_reads_them(
     profile = profile_from_dict(json.loads(run_json_path(lake, "smoke").read_text())["profile"])
     env = RingEnv(profile, SCENARIO, "eval", lake=lake, run="replayed", policy="recorded")
     n_veh = _record(lake, "smoke", "eval")["n_vehicles"]
-    actions, _ = recorded_actions(lake, "smoke", "eval", SCENARIO, 0, n_veh)
+    actions = read.actions(lake, "smoke", "eval", SCENARIO, 0, n_veh)
     obs, infos = env.reset()  # the eval seed of episode 0, as the built-in's
     assert env.episode_seed == eval_seed(profile, 0) and env.episode == 0
     row = int(np.flatnonzero((actions >= 0).any(axis=1))[0])  # the first control step's row

@@ -164,7 +164,7 @@ def test_possible_actions_are_the_changes_sumo_carries_out(masked: bool) -> None
     p = dataclasses.replace(
         p,
         sim=dataclasses.replace(p.sim, sim_s=300.0),
-        dqn=dataclasses.replace(p.dqn, mask_unsafe_changes=masked),
+        control=dataclasses.replace(p.control, mask_unsafe_changes=masked),
     )
     rng = np.random.default_rng(0)
     chosen = carried_out = 0

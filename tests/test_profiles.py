@@ -53,6 +53,40 @@ BAD = {
     "upper-case name": ('name = "X"\nscenarios = ["d40_av50"]\n', "name 'X'"),
     "empty name": ('name = ""\nscenarios = ["d40_av50"]\n', "name ''"),
     "no scenarios": ('name = "x"\nscenarios = []\n', "scenarios"),
+    # the decision problem's keys: [control], each validated; under [dqn] they name their place
+    "moved to control": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[dqn]\nw_lane_change = 3.0\n',
+        "dqn.w_lane_change: moved to [control] (the decision problem's section); write it as "
+        "control.w_lane_change",
+    ),
+    "mode out of range": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[control]\nlane_change_mode = 5000\n',
+        "control.lane_change_mode = 5000: must be in [0, 4095]",
+    ),
+    "zero request": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[control]\nrequest_s = 0.0\n',
+        "control.request_s = 0.0: must be in (0.0, 60.0]",
+    ),
+    "assertive zero": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[control]\nav_lc_assertive = 0.0\n',
+        "control.av_lc_assertive",
+    ),
+    "cooperative above 1": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[control]\nav_lc_cooperative = 1.5\n',
+        "control.av_lc_cooperative = 1.5: must be in [0.0, 1.0]",
+    ),
+    "negative lookahead": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[control]\nav_lc_strategic_lookahead_m = -1.0\n',
+        "control.av_lc_strategic_lookahead_m",
+    ),
+    "mask not a bool": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[control]\nmask_unsafe_changes = 1\n',
+        "control.mask_unsafe_changes = 1: must be true or false",
+    ),
+    "seek fleet unknown policy": (
+        _FLEETS + '[[fleets]]\nname = "b"\nshare = 0.5\npolicy = "ppo"\n',
+        "fleets[1].policy = 'ppo': must be one of dqn, keep, random, seek",
+    ),
     # fleets: an array of tables, validated like every other key
     "fleets not tables": ('name = "x"\nscenarios = ["d40_av50"]\nfleets = 2\n', "[[fleets]]"),
     "fleet unknown key": (
