@@ -30,9 +30,9 @@ SCENARIO = "d70_av75"
 REPEATS = 3
 
 
-def _routes_xml(profile: Profile, seed: int) -> str:
+def _routes_xml(profile: Profile, seed: int, scenario: str = SCENARIO) -> str:
     """The episode's vehicles for the sumo binary: one type per vehicle carries its max speed."""
-    draws = draw_vehicles(profile, SCENARIO, seed)
+    draws = draw_vehicles(profile, scenario, seed)
     lines = ["<routes>"]
     for route, edges in ring_routes(profile).items():
         lines.append(f'  <route id="{route}" edges="{" ".join(edges)}"/>')
@@ -57,11 +57,13 @@ def _routes_xml(profile: Profile, seed: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def sumo_run(profile: Profile, seed: int, folder: Path, fcd: bool) -> tuple[float, Path | None]:
+def sumo_run(
+    profile: Profile, seed: int, folder: Path, fcd: bool, scenario: str = SCENARIO
+) -> tuple[float, Path | None]:
     """(wall seconds, FCD file or None) of the sumo binary running the episode on its own."""
     net, _ = write_network(profile.ring, profile.vehicles, profile.control, folder)
     routes = folder / "bench.rou.xml"
-    routes.write_text(_routes_xml(profile, seed))
+    routes.write_text(_routes_xml(profile, seed, scenario))
     out = folder / "fcd.parquet"
     cmd = [
         sumo_binary("sumo"), "--net-file", str(net), "--route-files", str(routes),

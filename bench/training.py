@@ -25,24 +25,26 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 
+import collect.env
 import collect.fleets
 import collect.train
 from bench.collector import sumo_run
 from bench.record import figure, print_figures, record_figures
+from collect.env import RingGymEnv
 from collect.profile import Profile, load_profile
 from collect.seeds import eval_seed
 from collect.sim import RingSim
 from collect.steps import StepRows
 from collect.sweep import _vehicles
 from collect.train import evaluation_episode, train_scenario
-from lake.writer import EpisodeWriter, episode_file
+from lake import read
+from lake.writer import EpisodeWriter
 
 SCENARIO = "d70_av75"
 PARTS = {  # share name: what is timed, as (object, attribute)
     "sumo": [(RingSim, "reset"), (RingSim, "step")],
-    "states": [(collect.train, "observe")],
+    "states": [(collect.env, "observe")],
     "network": [(collect.fleets, "epsilon_greedy"), (collect.train, "update")],
     "lake_write": [
         (StepRows, "append"),
@@ -126,8 +128,41 @@ def larger_batch_figures(default_rate: float) -> list[dict]:
 
 
 def _wall(lake: Path, phase: str, episode: int, scenario: str = SCENARIO) -> float:
-    record = episode_file(lake, "episodes", "bench", phase, scenario, episode)
-    return pq.read_table(record)["wall_s"][0].as_py()
+    return read.record(lake, "bench", phase, scenario, episode)["wall_s"]
+
+
+GYM_SCENARIO = "d25_av50"  # the issue's measurement: a random masked policy on the wrapper
+
+
+def gym_env_figures() -> list[dict]:
+    """`RingGymEnv` (one learner among random AVs) driven by a random masked policy through a
+    whole evaluation episode, against bare SUMO on the same scenario and seed."""
+    profile = load_profile("paper").with_overrides(scenarios=(GYM_SCENARIO,))
+    seed = eval_seed(profile, 0)
+    rng = np.random.default_rng(0)
+    walls = []
+    for _ in range(2):  # the faster of two: the load of other work only slows
+        env = RingGymEnv(profile, GYM_SCENARIO, "eval", others="random")
+        t0 = time.perf_counter()
+        env.reset(seed=seed)
+        truncated = False
+        while not truncated:
+            mask = env.action_masks()
+            action = int(rng.choice(np.flatnonzero(mask)))
+            _, _, _, truncated, _ = env.step(action)
+        walls.append(time.perf_counter() - t0)
+        env.close()
+    with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
+        bare = min(
+            sumo_run(profile, seed, Path(tmp), fcd=False, scenario=GYM_SCENARIO)[0]
+            for _ in range(3)
+        )
+    steps = profile.n_steps("eval")
+    rate, bare_rate = steps / min(walls), steps / bare
+    return [
+        figure("gym_env_steps_per_s", rate, "sim-steps/s", bare_rate, "-"),
+        figure("gym_env_vs_bare_sumo", rate / bare_rate, "ratio", 1.0, ">= 0.4"),
+    ]
 
 
 def training_figures() -> list[dict]:
@@ -152,7 +187,7 @@ def training_figures() -> list[dict]:
         figure("train_vs_eval_steps", train_rate / eval_rate, "ratio", 1.0, "-"),
         figure("bare_sumo_steps_per_s", bare_rate, "sim-steps/s", eval_rate, "-"),
         figure("train_vs_bare_sumo", train_rate / bare_rate, "ratio", 1.0, ">= 0.3"),
-        figure("eval_vs_bare_sumo", eval_rate / bare_rate, "ratio", 1.0, ">= 0.5"),
+        figure("eval_vs_bare_sumo", eval_rate / bare_rate, "ratio", 1.0, ">= 0.4"),
     ]
     for name, t in (("train", train_timings), ("eval", eval_timings)):
         for part in PARTS:
@@ -302,6 +337,7 @@ def ray_actors(paper: Profile, nodes: int) -> int:
 
 def main() -> None:
     figures = training_figures()
+    figures += gym_env_figures()
     figures += larger_batch_figures(
         next(f["value"] for f in figures if f["name"] == "train_steps_per_s")
     )

@@ -177,7 +177,10 @@ class Learner:
         torch.manual_seed(seed)
         online, target = q_network(cfg, state_size), q_network(cfg, state_size)
         target.load_state_dict(online.state_dict())
-        return cls(online, target, torch.optim.Adam(online.parameters(), lr=cfg.learning_rate))
+        # the fused Adam: one kernel for all parameters instead of a loop over them (0.24 against
+        # 0.66 ms of a 2 ms batch-64 update here, bench.training); deterministic on the CPU
+        adam = torch.optim.Adam(online.parameters(), lr=cfg.learning_rate, fused=True)
+        return cls(online, target, adam)
 
     def set_learning_rate(self, lr: float) -> None:
         for group in self.optimizer.param_groups:

@@ -26,13 +26,13 @@ from lake.writer import episode_files, episode_record
 SMOKE = load_profile("smoke")
 
 
-POLICIES = ("train", "eval", "keep", "random")  # the phases whose AVs act from t = 100 s
+POLICIES = ("train", "eval", "keep", "random", "seek")  # the phases whose AVs act from t = 100 s
 
 
 def test_train_and_eval_partitions_have_actions_for_avs_only(smoke_lake: Path) -> None:
     with connect(smoke_lake) as con:
         phases = {r[0] for r in con.execute("select distinct phase from episodes").fetchall()}
-        assert phases == {"baseline", "train", "eval", "keep", "random"}
+        assert phases == {"baseline", "train", "eval", "keep", "random", "seek"}
         counts = con.execute(
             "select phase, cls, t >= 100 as controlled, count(*), count(action), count(reward), "
             "min(action), max(action) "
