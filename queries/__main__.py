@@ -137,25 +137,30 @@ def _summary_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
             )
         )
     rows.append(("density pairs fitted", _fmt(fit.get("pairs")), "-", "pairs", "-"))
-    for share, g in s["max_flow_gain_vph_lane"].items():
-        rows.append(
-            (
-                f"max-flow gain {share}% AV, simulated DRL - no control (binned / raw)",
-                f"{_fmt(g['sim_binned'], 0)} / {_fmt(g['sim_raw'], 0)}",
-                _fmt(g["paper"], 0),
-                "veh/h/lane",
-                _agrees(None if g["sim_binned"] is None else g["sim_binned"] >= g["paper"] / 2),
+    gains, bounds = s["max_flow_gain_vph_lane"], s.get("segregation_bound_vph_lane", {})
+    for share in sorted(set(gains) | set(bounds), key=int):
+        g = gains.get(share)
+        if g is not None:
+            rows.append(
+                (
+                    f"max-flow gain {share}% AV, simulated DRL - no control (binned / raw)",
+                    f"{_fmt(g['sim_binned'], 0)} / {_fmt(g['sim_raw'], 0)}",
+                    _fmt(g["paper"], 0),
+                    "veh/h/lane",
+                    _agrees(None if g["sim_binned"] is None else g["sim_binned"] >= g["paper"] / 2),
+                )
             )
-        )
-        rows.append(
-            (
-                f"  game model's max CR - max 1-pipe flow, {share}% AV",
-                _fmt(g["model"], 0),
-                "-",
-                "veh/h/lane",
-                "-",
+            rows.append(
+                (
+                    f"  game model's max CR - max 1-pipe flow, {share}% AV",
+                    _fmt(g["model"], 0),
+                    "-",
+                    "veh/h/lane",
+                    "-",
+                )
             )
-        )
+        if share in bounds:
+            rows += _bound_rows(share, bounds[share])
     for name, r, ref in (
         ("per " + s["surplus_level"], s["surplus_vs_gain"], paper["surplus_vs_gain"]),
         ("per episode", s["surplus_vs_gain_episodes"], {}),
@@ -209,6 +214,65 @@ def _summary_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
             )
         )
     return rows
+
+
+def _bound_rows(share: str, b: dict[str, Any]) -> list[tuple[str, ...]]:
+    """The segregation bound at one AV share, beside the paper's gain, and the fraction of that
+    gain it allows; "not measured: ..." where the run cannot form it."""
+    bound = b["bound"]
+    value = b["not_measured"] if bound is None else _fmt(bound, 0)
+    if bound is not None and b.get("at_edge"):
+        value += " (at the edge of the measured range)"
+    return [
+        (
+            f"  segregation bound {share}% AV: perfect segregation − no control, from the "
+            f"single-class rings (model of the lanes: {b['model_of_the_lanes']})",
+            value,
+            _fmt(b["paper"], 0),
+            "veh/h/lane",
+            "-",
+        ),
+        (
+            f"  share of the paper's gain this ring allows at all, {share}% AV: segregation "
+            "bound / paper's gain",
+            _fraction(b),
+            "-",
+            "fraction of the paper's gain",
+            "-",
+        ),
+    ]
+
+
+def _fraction(b: dict[str, Any]) -> str:
+    """bound / the paper's gain, as a percentage; a bound ≤ 0 allows no gain at all."""
+    if b["fraction_of_paper"] is None:
+        return "-"
+    text = _pct(b["fraction_of_paper"])
+    return text + (
+        " (none: segregation's maximum is not above no control's)" if b["bound"] <= 0 else ""
+    )
+
+
+def _bound_notes(s: dict[str, Any]) -> list[str]:
+    """Where each segregation bound's maximum lies, and what it is."""
+    out = []
+    for share, b in s.get("segregation_bound_vph_lane", {}).items():
+        if b["bound"] is None:
+            continue
+        edge = (
+            f"; at the edge of the measured range: the {b['at_edge']} at their densest measured "
+            "point (the diagram is not extrapolated beyond it; the maximum may lie further)"
+            if b.get("at_edge")
+            else ""
+        )
+        out.append(
+            f"segregation bound {share}% AV: {_fmt(b['segregated_max_vph_lane'], 0)} veh/h/lane "
+            f"with the AVs in {b['lanes_av']} of {b['lanes']} lanes at "
+            f"{_fmt(b['av_density_vpm'], 1)} and the HVs at {_fmt(b['hv_density_vpm'], 1)} "
+            f"veh/mile/lane (mean {_fmt(b['density_vpm'], 1)}), less the "
+            f"{b['baseline_is']} {_fmt(b['baseline_max_vph_lane'], 0)}{edge}; {b['is']}"
+        )
+    return out
 
 
 AGREEMENT = (
@@ -324,6 +388,7 @@ def _notes(s: dict[str, Any]) -> list[str]:
                 f"{', '.join(g['scenarios']['eval']) or 'none'} with no-control cells of "
                 f"{', '.join(g['scenarios']['baseline']) or 'none'}"
             )
+    out += _bound_notes(s)
     if s["surplus_vs_gain"]:
         out.append(f"surplus regression per {s['surplus_level']}: {s['surplus_vs_gain']['caveat']}")
     out.append(

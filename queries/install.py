@@ -68,6 +68,7 @@ MANIFEST = (
     "convergence",
     # game: what the bargaining-game benchmark reads
     "benchmark_cells",
+    "single_class_fd",
     "cell_gains",
     "step_gains",
     # data tests: queries that must return no rows

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import polars as pl
@@ -10,6 +11,7 @@ import pytest
 from conftest import run_cli
 
 from queries.game.compare import (
+    NO_RINGS,
     first_order,
     fundamental_diagrams,
     idm_check,
@@ -322,8 +324,13 @@ def test_summary_cli_on_the_smoke_lake(smoke_lake) -> None:
     assert s["max_flow_gain_vph_lane"]["75"]["model"] > 0
     assert {"slope", "intercept", "p_value", "r", "n"} <= set(s["surplus_vs_gain"])
     assert set(s["pareto_min_tau"]) >= {"HV", "AV", "both"}
+    # the smoke profile runs no single-class rings: the segregation bound is not measured
+    bounds = s["segregation_bound_vph_lane"]
+    assert set(bounds) == {"50", "75"}
+    assert all(b["bound"] is None and b["not_measured"] == NO_RINGS for b in bounds.values())
     table = run_cli("queries", "summary", *lake, "--window", "loaded").stdout
     assert "lambda*" in table and "max-flow gain 75% AV" in table
+    assert re.search(r"\(model of the lanes: interpolated\) +" + re.escape(NO_RINGS), table)
     missing = run_cli("queries", "summary", "--lake", str(smoke_lake), "--run", "x", check=False)
     assert missing.returncode == 2 and "not in the lake" in missing.stderr
 

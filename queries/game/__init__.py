@@ -1,10 +1,11 @@
 """The paper's comparisons of the DRL results with the bargaining game, fed by query results.
 
 `model`: the game itself; `data`: what the comparisons read from the lake's relations
-(`benchmark_cells`, `cell_gains`, `step_gains`, `pareto`); `fit`: the density grid and the λ fit;
-`compare`: the first- and second-order comparisons, fundamental diagrams, the surplus regression
-and the IDM check; `headline`: everything at once (`benchmark`) and the headline figures. The pure
-parts take arrays and DataFrames, so they are tested on planted data.
+(`benchmark_cells`, `single_class_fd`, `cell_gains`, `step_gains`, `pareto`); `fit`: the density
+grid and the λ fit; `compare`: the first- and second-order comparisons, fundamental diagrams, the
+segregation bound, the surplus regression and the IDM check; `headline`: everything at once
+(`benchmark`) and the headline figures. The pure parts take arrays and DataFrames, so they are
+tested on planted data.
 
 Choices where the paper is silent (also in the closing note of issue 5):
 
@@ -19,6 +20,11 @@ Choices where the paper is silent (also in the closing note of issue 5):
 - Maximum flow on a fundamental diagram: the largest mean flow over 1 veh/mile/lane density
   bins holding at least `min_cells` cells (robust to single noisy cells); the plain largest cell
   flow is reported beside it.
+- Segregation bound: each class's fundamental diagram from its single-class rings' cells after
+  loading, in the same bins (the origin, then each bin's mean density and flow), read
+  piecewise-linearly and never beyond the densest bin; perfect segregation's maximum flow over
+  the ring's mean density and every split of the lanes (1 .. lanes − 1 to the AVs), less the
+  share's no-control maximum flow (`max_flow` of the benchmark's baseline cells).
 - Surplus against spatial organisation gain: one point per eval Edie cell: the surplus (%) at
   the cell's rounded class densities, against the mean `spatial_org_gain.gain` of the same
   episode over the cell's steps (`surplus_level="step"`: one point per eval step instead, the

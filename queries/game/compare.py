@@ -122,21 +122,55 @@ def second_order(first: pl.DataFrame) -> pl.DataFrame:
 # Fundamental diagrams
 
 
-def max_flow(
-    density_vpm: Sequence[float], flow_vph_lane: Sequence[float], min_cells: int = 10
-) -> tuple[float | None, float | None]:
-    """(largest mean flow over 1-vpm density bins with ≥ min_cells cells, largest cell flow)."""
+def _bins(
+    density_vpm: Sequence[float], flow_vph_lane: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Finite cells in 1-vpm density bins (the density rounded half up): (the cells' flows
+    [veh/h/lane], each bin's cells, mean density [veh/mile/lane], mean flow [veh/h/lane], bin)."""
     k = np.asarray(density_vpm, dtype=float)
     q = np.asarray(flow_vph_lane, dtype=float)
     ok = np.isfinite(k) & np.isfinite(q)
     k, q = k[ok], q[ok]
-    if not len(q):
-        return None, None
     bins = np.floor(k + 0.5).astype(np.int64)
     uniq, inverse, counts = np.unique(bins, return_inverse=True, return_counts=True)
-    means = np.bincount(inverse, weights=q) / counts
+    mean_k = np.bincount(inverse, weights=k) / counts if len(q) else np.zeros(0)
+    mean_q = np.bincount(inverse, weights=q) / counts if len(q) else np.zeros(0)
+    return q, counts, mean_k, mean_q, uniq
+
+
+def max_flow(
+    density_vpm: Sequence[float], flow_vph_lane: Sequence[float], min_cells: int = 10
+) -> tuple[float | None, float | None]:
+    """(largest mean flow over 1-vpm density bins with ≥ min_cells cells, largest cell flow)."""
+    q, counts, _, means, _ = _bins(density_vpm, flow_vph_lane)
+    if not len(q):
+        return None, None
     full = counts >= min_cells
     return (float(means[full].max()) if full.any() else None), float(q.max())
+
+
+def flow_bins(
+    density_vpm: Sequence[float], flow_vph_lane: Sequence[float], min_cells: int = 10
+) -> pl.DataFrame:
+    """The bins `max_flow` takes its maximum over: per 1-vpm density bin holding ≥ min_cells
+    cells, `bin_vpm`, `cells`, the cells' mean `density_vpm` [veh/mile/lane] and mean
+    `flow_vph_lane` [veh/h/lane], by density."""
+    _, counts, mean_k, mean_q, uniq = _bins(density_vpm, flow_vph_lane)
+    full = counts >= min_cells
+    return pl.DataFrame(
+        {
+            "bin_vpm": uniq[full],
+            "cells": counts[full],
+            "density_vpm": mean_k[full],
+            "flow_vph_lane": mean_q[full],
+        },
+        schema={
+            "bin_vpm": pl.Int64,
+            "cells": pl.Int64,
+            "density_vpm": pl.Float64,
+            "flow_vph_lane": pl.Float64,
+        },
+    )
 
 
 @dataclass(frozen=True)
@@ -200,6 +234,191 @@ def fundamental_diagrams(
     return FundamentalDiagrams(
         points=points, curves=pl.concat(curves), gains=pl.DataFrame(gains, infer_schema_length=None)
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# The segregation bound: perfect segregation, from the single-class rings
+
+NO_RINGS = "not measured: no single-class rings in the run (idm.scenarios)"
+SEGREGATION_IS = (
+    "a bound computed from the single-class rings (each class in lanes of its own, their flows "
+    "interpolated between the rings' measured points), not a measurement of mixed traffic"
+)
+
+
+def single_class_diagram(
+    density_vpm: Sequence[float], flow_vph_lane: Sequence[float], min_cells: int = 10
+) -> tuple[np.ndarray, np.ndarray]:
+    """One class's fundamental diagram from its single-class rings' cells: the origin (no
+    vehicles, no flow) and the mean density [veh/mile/lane] and flow [veh/h/lane] of each of
+    `flow_bins`' bins, by density; only the origin where no bin holds min_cells cells."""
+    bins = flow_bins(density_vpm, flow_vph_lane, min_cells).filter(pl.col("density_vpm") > 0)
+    k = np.concatenate([[0.0], bins["density_vpm"].to_numpy()])
+    q = np.concatenate([[0.0], bins["flow_vph_lane"].to_numpy()])
+    return k, q
+
+
+@dataclass(frozen=True)
+class Segregated:
+    """The largest flow of perfectly segregated traffic at one AV share (`segregated_max_flow`)."""
+
+    flow_vph_lane: float  # per lane of the ring
+    density_vpm: float  # the ring's mean density per lane at the maximum [veh/mile/lane]
+    lanes_av: int  # the lanes given to the AVs, of the ring's lanes
+    av_density_vpm: float  # the AVs' density in their lanes [veh/mile/lane]
+    hv_density_vpm: float  # the HVs' density in theirs [veh/mile/lane]
+    av_flow_vph_lane: float  # per AV lane
+    hv_flow_vph_lane: float  # per HV lane
+    # the classes whose densest measured point bounds the maximum (it may lie beyond, where
+    # nothing was measured); empty when the maximum lies inside both measured ranges
+    edge: tuple[str, ...]
+
+
+def segregated_max_flow(
+    av_share: float,
+    lanes: int,
+    av: tuple[Sequence[float], Sequence[float]],
+    hv: tuple[Sequence[float], Sequence[float]],
+) -> Segregated | None:
+    """The largest flow per lane [veh/h/lane] with each class in lanes of its own.
+
+    `av`, `hv`: each class's fundamental diagram, (density [veh/mile/lane], flow [veh/h/lane])
+    by increasing density, read piecewise-linearly between its points and never beyond them.
+    With L of the `lanes` lanes given to the AVs (L = 1 .. lanes − 1: at 0 < `av_share` < 1
+    neither class can go without a lane) and mean density k per lane, the AVs run at
+    share·k·lanes/L in their lanes, the HVs at (1 − share)·k·lanes/(lanes − L) in theirs, and
+    the flow per lane is (L·q_AV + (lanes − L)·q_HV)/lanes. That is piecewise-linear in k, so
+    its maximum over k lies at a point of either diagram, or at an end of the range of k both
+    diagrams cover: those are the candidates, for every L. None when no L leaves both classes
+    inside their measured ranges at any k.
+    """
+    if not 0.0 < av_share < 1.0:
+        raise ValueError(f"av_share = {av_share}: must be in (0, 1)")
+    av_k, av_q = (np.asarray(a, dtype=float) for a in av)
+    hv_k, hv_q = (np.asarray(a, dtype=float) for a in hv)
+    if len(av_k) < 2 or len(hv_k) < 2:
+        return None
+    best: Segregated | None = None
+    for lanes_av in range(1, lanes):
+        a = av_share * lanes / lanes_av  # AV density in their lanes per unit of k
+        h = (1.0 - av_share) * lanes / (lanes - lanes_av)
+        lo = max(av_k[0] / a, hv_k[0] / h)
+        hi = min(av_k[-1] / a, hv_k[-1] / h)
+        if lo > hi:
+            continue
+        k = np.unique(np.concatenate([av_k / a, hv_k / h, [lo, hi]]))
+        k = k[(k >= lo) & (k <= hi)]
+        q_av = np.interp(a * k, av_k, av_q)
+        q_hv = np.interp(h * k, hv_k, hv_q)
+        flow = (lanes_av * q_av + (lanes - lanes_av) * q_hv) / lanes
+        i = int(np.argmax(flow))  # the first of equal maxima: the smallest density
+        if best is not None and not flow[i] > best.flow_vph_lane:
+            continue  # an equal flow with more AV lanes: keep the first
+        at_hi = np.isclose(k[i], hi, rtol=1e-12, atol=0.0)
+        edge = tuple(
+            cls
+            for cls, x, top in (("AV", a * k[i], av_k[-1]), ("HV", h * k[i], hv_k[-1]))
+            if at_hi and np.isclose(x, top, rtol=1e-9, atol=0.0)
+        )
+        best = Segregated(
+            flow_vph_lane=float(flow[i]),
+            density_vpm=float(k[i]),
+            lanes_av=lanes_av,
+            av_density_vpm=float(a * k[i]),
+            hv_density_vpm=float(h * k[i]),
+            av_flow_vph_lane=float(q_av[i]),
+            hv_flow_vph_lane=float(q_hv[i]),
+            edge=edge,
+        )
+    return best
+
+
+@dataclass(frozen=True)
+class SegregationBound:
+    diagrams: pl.DataFrame  # per class and density bin of its single-class rings (flow_bins)
+    bounds: pl.DataFrame  # per AV share: the segregated and no-control maxima, their difference
+
+
+def segregation_bounds(
+    rings: pl.DataFrame,
+    cells: pl.DataFrame,
+    shares: Sequence[int],
+    lanes: int,
+    min_cells: int = 10,
+) -> SegregationBound:
+    """Per AV share [%]: perfect segregation's maximum flow, from the single-class rings, less
+    the no-control maximum flow of the share's mixed rings [veh/h/lane].
+
+    `rings`: the `single_class_fd` cells (`cls`, `density_vpm_lane`, `flow_vph_lane`); each
+    class's diagram is `single_class_diagram` of its cells. `cells`: the benchmark's cells,
+    whose baseline cells at the share give the no-control maximum by `max_flow`, the figure the
+    max-flow gain subtracts, so that the two are comparable. A share whose bound cannot be
+    formed says why in `not_measured` and has no figures.
+    """
+    diagrams, points = [], {}
+    for cls in ("HV", "AV"):
+        c = rings.filter(pl.col("cls") == cls)
+        bins = flow_bins(c["density_vpm_lane"].to_numpy(), c["flow_vph_lane"].to_numpy(), min_cells)
+        diagrams.append(bins.select(pl.lit(cls).alias("cls"), pl.all()))
+        points[cls] = single_class_diagram(
+            c["density_vpm_lane"].to_numpy(), c["flow_vph_lane"].to_numpy(), min_cells
+        )
+    short = [cls for cls in ("AV", "HV") if len(points[cls][0]) < 2]
+    rows = []
+    for share in sorted(set(shares)):
+        base = cells.filter((pl.col("phase") == "baseline") & (pl.col("av_percent") == share))
+        baseline, _ = max_flow(base["rho_vpm"].to_numpy(), base["q_vph_lane"].to_numpy(), min_cells)
+        seg = (
+            None if short else segregated_max_flow(share / 100.0, lanes, points["AV"], points["HV"])
+        )
+        if rings.is_empty():
+            why = NO_RINGS
+        elif short:
+            why = (
+                f"not measured: no {' or '.join(short)} single-class ring in the run with a 1 "
+                f"veh/mile/lane density bin of {min_cells} cells (idm.scenarios)"
+            )
+        elif seg is None:
+            why = "not measured: no lane split keeps both classes inside their measured densities"
+        elif baseline is None:
+            why = (
+                f"not measured: no no-control maximum flow at {share}% AV (no 1 veh/mile/lane "
+                f"density bin of {min_cells} baseline cells)"
+            )
+        else:
+            why = None
+        row: dict[str, Any] = {
+            "av_percent": share,
+            "lanes": lanes,
+            "segregated_max_vph_lane": seg.flow_vph_lane if seg else None,
+            "baseline_max_vph_lane": baseline,
+            "bound_vph_lane": None if why else seg.flow_vph_lane - baseline,
+            "lanes_av": seg.lanes_av if seg else None,
+            "density_vpm": seg.density_vpm if seg else None,
+            "av_density_vpm": seg.av_density_vpm if seg else None,
+            "hv_density_vpm": seg.hv_density_vpm if seg else None,
+            "av_flow_vph_lane": seg.av_flow_vph_lane if seg else None,
+            "hv_flow_vph_lane": seg.hv_flow_vph_lane if seg else None,
+            "at_edge": " and ".join(seg.edge) if seg and seg.edge else None,
+            "not_measured": why,
+        }
+        rows.append(row)
+    schema = {
+        "av_percent": pl.Int64,
+        "lanes": pl.Int64,
+        "segregated_max_vph_lane": pl.Float64,
+        "baseline_max_vph_lane": pl.Float64,
+        "bound_vph_lane": pl.Float64,
+        "lanes_av": pl.Int64,
+        "density_vpm": pl.Float64,
+        "av_density_vpm": pl.Float64,
+        "hv_density_vpm": pl.Float64,
+        "av_flow_vph_lane": pl.Float64,
+        "hv_flow_vph_lane": pl.Float64,
+        "at_edge": pl.String,
+        "not_measured": pl.String,
+    }
+    return SegregationBound(diagrams=pl.concat(diagrams), bounds=pl.DataFrame(rows, schema=schema))
 
 
 # ---------------------------------------------------------------------------------------------

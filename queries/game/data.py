@@ -45,6 +45,28 @@ def load_cells(
     )
 
 
+def load_single_class_fd(
+    con: duckdb.DuckDBPyConnection,
+    run: str,
+    *,
+    dx_m: float = 250.0,
+    dt_s: float = 8.0,
+    from_s: float | None = None,
+) -> pl.DataFrame:
+    """Per Edie cell of the run's single-class rings' baseline episodes (`single_class_fd`):
+    `cls`, density [veh/mile/lane], flow [veh/h/lane]; from `from_s` on (default: the run's
+    loading period)."""
+    return _frame(con, "single_class_fd", of_run=run, dx_m=dx_m, dt_s=dt_s, from_s=from_s)
+
+
+def run_lanes(con: duckdb.DuckDBPyConnection, run: str) -> int:
+    """The run's lanes, from its profile (`config`)."""
+    rows = fetch(con, "config", run=run).column("lanes").to_pylist()
+    if not rows:
+        raise LookupError(f"run {run!r}: not in the lake")
+    return int(rows[0])
+
+
 def load_cell_gains(
     con: duckdb.DuckDBPyConnection, run: str, *, dt_s: float = 8.0, from_s: float | None = None
 ) -> pl.DataFrame:

@@ -24,19 +24,29 @@ import polars as pl
 
 from queries import paper
 from queries.game.compare import (
+    SEGREGATION_IS,
     SURPLUS_LEVELS,
     FundamentalDiagrams,
     Regression,
+    SegregationBound,
     first_order,
     fundamental_diagrams,
     idm_check,
     idm_points,
     regress,
     second_order,
+    segregation_bounds,
     surplus_points,
     surplus_points_by_step,
 )
-from queries.game.data import load_cell_gains, load_cells, load_step_gains, run_game
+from queries.game.data import (
+    load_cell_gains,
+    load_cells,
+    load_single_class_fd,
+    load_step_gains,
+    run_game,
+    run_lanes,
+)
 from queries.game.fit import (
     DEFAULT_WEIGHTS,
     LambdaFit,
@@ -88,6 +98,8 @@ class Benchmark:
     first_order: pl.DataFrame
     second_order: pl.DataFrame
     fundamental: FundamentalDiagrams
+    # per mixed AV share: perfect segregation (from the run's single-class rings) − no control
+    segregation: SegregationBound
     surplus: pl.DataFrame
     regression: Regression | None
     pareto_rows: pl.DataFrame  # the run's `pareto` rows: per scenario and τ
@@ -152,6 +164,8 @@ def benchmark(
         regression = regress(surplus["gain"].to_numpy(), surplus["surplus_pct"].to_numpy())
     except ValueError:
         regression = None
+    scenarios = _mixed_scenarios(con, run)
+    shares = [a for s in scenarios if (a := av_percent(s)) is not None]
     return Benchmark(
         run=run,
         game=game,
@@ -160,10 +174,13 @@ def benchmark(
         first_order=first,
         second_order=second_order(first),
         fundamental=fundamental_diagrams(game, cells, lam, min_cells=min_cells),
+        segregation=segregation_bounds(
+            load_single_class_fd(con, run), cells, shares, run_lanes(con, run), min_cells
+        ),
         surplus=surplus,
         regression=regression,
         pareto_rows=pl.from_arrow(fetch(con, "pareto", run=run)),
-        scenarios=_mixed_scenarios(con, run),
+        scenarios=scenarios,
         episodes=_episode_counts(con, run),
         policy=_policy_rows(con, run),
         gain_split=_relation_rows(con, GAIN_SPLIT_RELATION, run),
@@ -451,6 +468,27 @@ def _contributions(b: Benchmark) -> dict[str, dict[str, int]]:
     return out
 
 
+def segregation_bound(b: Benchmark) -> dict[str, dict[str, Any]]:
+    """Per mixed AV share of the run: the segregation bound [veh/h/lane] beside the paper's
+    DRL gain, and the fraction of that gain the bound allows (bound / paper); where it cannot be
+    formed, `bound` is None and `not_measured` says why."""
+    out = {}
+    for row in b.segregation.bounds.iter_rows(named=True):
+        share = row["av_percent"]
+        paper_gain = paper.MAX_FLOW_GAIN_VPH_LANE.get(share)
+        bound = row["bound_vph_lane"]
+        out[str(share)] = row | {
+            "bound": bound,
+            "is": SEGREGATION_IS,
+            "model_of_the_lanes": "interpolated",
+            "baseline_is": "no-control maximum flow, as the max-flow gain's (binned, "
+            f"window {b.window})",
+            "paper": paper_gain,
+            "fraction_of_paper": None if bound is None or not paper_gain else bound / paper_gain,
+        }
+    return out
+
+
 def headline(b: Benchmark) -> dict[str, Any]:
     """The headline figures of a `Benchmark` as one JSON-ready object, the paper's beside them."""
     gains = {}
@@ -505,6 +543,7 @@ def headline(b: Benchmark) -> dict[str, Any]:
             "gain_split": gain_split(b.gain_split),
             "lambda": lam,
             "max_flow_gain_vph_lane": gains,
+            "segregation_bound_vph_lane": segregation_bound(b),
             "pareto": pareto,
             "pareto_min_tau": {
                 "n_scenarios": pareto["n_scenarios"],

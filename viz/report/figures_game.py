@@ -40,6 +40,9 @@ from viz.report.style import (
 )
 from viz.sources import Missing
 
+# the marker of the segregation bound on the fundamental diagrams (from the single-class rings)
+SEGREGATED_TITLE = "perfect segregation's maximum flow [veh/h/lane]"
+
 # --------------------------------------------------------------------------------------------
 # Heatmaps on the (ρ_HV, ρ_AV) grid
 
@@ -489,6 +492,7 @@ def fundamental_diagrams(ctx: Context) -> Figure | Missing:
     if isinstance(b, Missing):
         return b
     fd = b.fundamental
+    bounds = b.segregation.bounds
     points = fd.points.select(
         "scenario",
         "av_percent",
@@ -564,26 +568,58 @@ def fundamental_diagrams(ctx: Context) -> Figure | Missing:
                 ],
             )
         )
-        charts.append(
-            alt.layer(dots, lines).properties(width=300, height=240, title=f"{share} % AV")
+        layers = [dots, lines]
+        seg = bounds.filter(
+            (pl.col("av_percent") == share) & pl.col("segregated_max_vph_lane").is_not_null()
+        ).select(
+            "lanes_av",
+            "at_edge",
+            rho_vpm="density_vpm",
+            q_vph_lane="segregated_max_vph_lane",
+            bound_vph_lane="bound_vph_lane",
         )
+        if not seg.is_empty():  # perfect segregation's maximum, from the single-class rings
+            layers.append(
+                alt.Chart(ctx.data(seg))
+                .mark_point(shape="diamond", size=90, filled=True, color="black")
+                .encode(
+                    x=x,
+                    y=y,
+                    tooltip=[
+                        alt.Tooltip("q_vph_lane:Q", title=SEGREGATED_TITLE, format=".0f"),
+                        alt.Tooltip("bound_vph_lane:Q", title="bound [veh/h/lane]", format=".0f"),
+                        alt.Tooltip("lanes_av:Q", title="AV lanes"),
+                        alt.Tooltip("rho_vpm:Q", title=DENSITY_TITLE, format=".1f"),
+                        alt.Tooltip("at_edge:N", title="at the edge of the measured range"),
+                    ],
+                )
+            )
+        charts.append(alt.layer(*layers).properties(width=300, height=240, title=f"{share} % AV"))
     chart = alt.hconcat(*charts).add_params(phase)
-    gains = fd.gains.filter(pl.col("av_percent").is_in(shares))
+    gains = fd.gains.filter(pl.col("av_percent").is_in(shares)).join(
+        bounds.select("av_percent", "bound_vph_lane", "not_measured"), on="av_percent", how="left"
+    )
     paper = {25: 90, 50: 130, 75: 98}
     rows = "".join(
         f"<tr><td>{r['av_percent']} %</td><td>{fmt(r['sim_max_drl_vph_lane'], 4)}</td>"
         f"<td>{fmt(r['sim_max_baseline_vph_lane'], 4)}</td><td>{fmt(r['sim_gain_vph_lane'], 3)}"
         f"</td><td>{fmt(r['model_gain_vph_lane'], 3)}</td>"
+        f"<td>{r['not_measured'] or fmt(r['bound_vph_lane'], 3)}</td>"
         f"<td>{paper.get(r['av_percent'], '—')}</td></tr>"
         for r in gains.to_dicts()
     )
     table = (
         "<table><thead><tr><th>AV share</th><th>max flow, DRL</th><th>max flow, no control</th>"
         "<th>gain, simulated (DRL − no control)</th>"
-        "<th>the game model's max CR − max 1-pipe flow</th><th>gain, paper (simulated)</th>"
+        "<th>the game model's max CR − max 1-pipe flow</th>"
+        "<th>segregation bound (perfect segregation − no control, from the single-class "
+        "rings)</th><th>gain, paper (simulated)</th>"
         "</tr></thead>"
         f"<tbody>{rows}</tbody></table><p class='note'>Maximum flows [veh/h/lane] are the "
-        "largest mean flow over 1 veh/mile/lane density bins holding enough cells.</p>"
+        "largest mean flow over 1 veh/mile/lane density bins holding enough cells. The "
+        "segregation bound (black diamond: perfect segregation's maximum flow at the ring's mean "
+        "density) is computed from the single-class rings' diagrams, interpolated, with each "
+        "class in lanes of its own: a bound, not a measurement of mixed traffic.</p>"
     )
     return Figure(
         "fundamental",

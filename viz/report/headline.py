@@ -200,6 +200,26 @@ def lambda_flag_html(h: dict[str, Any]) -> str:
     )
 
 
+def _bound_row(share: str, b: dict[str, Any]) -> tuple[str, str, str]:
+    """The segregation bound at one AV share beside the paper's gain, with the fraction of
+    that gain it allows; its words where the run cannot form it."""
+    label = (
+        f"segregation bound at {share} % AV: perfect segregation − no control, from the "
+        f"single-class rings (model of the lanes: {b.get('model_of_the_lanes')}; {b.get('is')}) "
+        "[veh/h/lane]"
+    )
+    bound = b.get("bound")
+    if bound is None:
+        return label, str(b.get("not_measured")), fmt(b.get("paper"), 3)
+    value = fmt(bound, 3)
+    if b.get("at_edge"):
+        value += f" (at the edge of the measured range: the {b['at_edge']} at their densest point)"
+    fraction = b.get("fraction_of_paper")
+    if fraction is not None:
+        value += f"; {pct(fraction)} of the paper's gain"
+    return label, value, f"{fmt(b.get('paper'), 3)} (its DRL gain)"
+
+
 def _figure_rows(h: dict[str, Any]) -> list[tuple[str, str, str]]:
     """(figure, this run, paper) rows of the headline table; every label names its unit."""
     lam = h.get("lambda") or {}
@@ -255,21 +275,28 @@ def _figure_rows(h: dict[str, Any]) -> list[tuple[str, str, str]]:
         ),
         ("density pairs fitted [pairs]", fmt(lam.get("pairs")), "—"),
     ]  # fmt: skip
-    for share, gain in sorted((h.get("max_flow_gain_vph_lane") or {}).items()):
-        rows.append(
-            (
-                f"max-flow gain at {share} % AV, simulated ({gain.get('sim_is')}) [veh/h/lane]",
-                fmt(gain.get("sim_binned"), 3),
-                fmt(gain.get("paper"), 3),
+    gains = h.get("max_flow_gain_vph_lane") or {}
+    bounds = h.get("segregation_bound_vph_lane") or {}
+    for share in sorted(set(gains) | set(bounds), key=int):
+        gain = gains.get(share)
+        if gain is not None:
+            rows.append(
+                (
+                    f"max-flow gain at {share} % AV, simulated ({gain.get('sim_is')}) [veh/h/lane]",
+                    fmt(gain.get("sim_binned"), 3),
+                    fmt(gain.get("paper"), 3),
+                )
             )
-        )
-        rows.append(
-            (
-                f"the game model's figure at {share} % AV ({gain.get('model_is')}) [veh/h/lane]",
-                fmt(gain.get("model"), 3),
-                "— (the paper's is simulated)",
+            rows.append(
+                (
+                    f"the game model's figure at {share} % AV ({gain.get('model_is')}) "
+                    "[veh/h/lane]",
+                    fmt(gain.get("model"), 3),
+                    "— (the paper's is simulated)",
+                )
             )
-        )
+        if share in bounds:
+            rows.append(_bound_row(share, bounds[share]))
     keys = ("slope", "intercept", "p_value", "r", "n")
     paper_reg = paper.get("surplus_vs_gain", {})
     for label, reg, ref in (
