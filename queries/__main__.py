@@ -316,7 +316,7 @@ def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
             "smallest τ HV / AV / both",
             "eval cells (lambda fit)",
             "policy check",
-            "AV reward DQN - keep / DQN - random (± se)",
+            "AV reward DQN - keep / DQN - random / DQN - seek (± se)",
             "DQN - keep: AVs that changed lane / the others (AVs; m/s; reward)",
             "LC per AV / HV, DRL (no control)",
             "training curve flat at the end (episode)",
@@ -349,7 +349,7 @@ def _scenario_rows(s: dict[str, Any]) -> list[tuple[str, ...]]:
                 else "not judged",
                 _fmt(cells["eval"].get(sc, 0)),
                 check,
-                f"{_diff(values, 'keep')} / {_diff(values, 'random')}",
+                f"{_diff(values, 'keep')} / {_diff(values, 'random')} / {_diff(values, 'seek')}",
                 _split(split.get(sc, {})),
                 lc,
                 "-"
@@ -480,6 +480,8 @@ def summary_command(args: argparse.Namespace) -> int:
             if failed
             else f"Policy check: {s['policy_check']['line']}.\n"
         )
+        seek = s["policy_check"]["seek_line"]
+        print(f"{seek[0].upper()}{seek[1:]}.\n")
         print(f"Pareto verdict: {s['pareto']['verdict']}.\n")
         print(
             f"ringlake run `{run}` (code {version}, window {s['window']}) beside the paper"
@@ -494,6 +496,7 @@ def summary_command(args: argparse.Namespace) -> int:
     else:
         # a failed training leads: its line is the first of the output
         print(s["policy_check"]["line"] if failed else f"policy check: {s['policy_check']['line']}")
+        print(s["policy_check"]["seek_line"])
         print(f"Pareto verdict: {s['pareto']['verdict']}")
         print(
             f"run {run} (code {version}), lake {lake}, window {s['window']}, v0 {s['v0']}, "

@@ -35,7 +35,7 @@ def mann_whitney(eval_counts: np.ndarray, baseline_counts: np.ndarray) -> tuple[
     return float(result.statistic), float(result.pvalue)
 
 
-AGAINST = ("baseline", "keep", "random")  # the phases eval (DRL) can be tested against
+AGAINST = ("baseline", "keep", "random", "seek")  # the phases eval (DRL) can be tested against
 
 
 def lane_change_significance(

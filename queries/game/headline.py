@@ -388,6 +388,7 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
                 "checked": beats_keep is not None,
                 "dqn_beats_keep": beats_keep,
                 "dqn_beats_random": beats_random,
+                "dqn_beats_seek": row.get("dqn_beats_seek"),
                 "same_as_keep": same,
                 "values": values,
             }
@@ -441,7 +442,26 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
             + (f"all {len(per)} scenarios" if len(passed) == len(per) else ", ".join(passed))
             + notes
         )
-    return {"status": status, "line": line, "scenarios": per}
+    return {"status": status, "line": line, "seek_line": seek_line(per), "scenarios": per}
+
+
+def seek_line(per: list[dict[str, Any]]) -> str:
+    """The DQN against the lane seeker (`seek`), the scripted driver that asks for the faster
+    adjacent lane: where it earns its AVs more reward, where less, where seek did not run.
+    Beating keep is weak where keep is all that is possible; this is the sensible driver."""
+    beats = [p["scenario"] for p in per if p["dqn_beats_seek"] is True]
+    loses = [p["scenario"] for p in per if p["dqn_beats_seek"] is False]
+    absent = [p["scenario"] for p in per if p["checked"] and p["dqn_beats_seek"] is None]
+    if not beats and not loses:
+        return "against the lane seeker: not checked (no seek episodes)"
+    parts = []
+    if beats:
+        parts.append(f"the DQN's AVs earn more reward than under seek in {', '.join(beats)}")
+    if loses:
+        parts.append(f"no more than under seek in {', '.join(loses)}")
+    if absent:
+        parts.append(f"seek did not run in {', '.join(absent)}")
+    return "against the lane seeker: " + "; ".join(parts)
 
 
 def _clean(value: Any) -> Any:

@@ -27,7 +27,7 @@ def lane_change_frequency(ctx: Context) -> Figure | Missing:
     freq = ctx.frame(
         "select scenario, phase, cls, lane_changes, count(*) as vehicles "
         "from lane_change_freq(from_s := ?) where run = ? "
-        "and phase in ('eval', 'baseline', 'keep', 'random') "
+        "and phase in ('eval', 'baseline', 'keep', 'random', 'seek') "
         "and scenario in (select scenario from episodes where run = ? and phase = 'eval') "
         "group by all order by all",
         [ctx.loading_s, ctx.run, ctx.run],
@@ -111,7 +111,7 @@ def lane_change_frequency(ctx: Context) -> Figure | Missing:
 def _significance_table(ctx: Context) -> str:
     """Per scenario and class: lane changes per vehicle under each policy, and p of DRL
     against each (`lane_change_significance`, one test per reference phase)."""
-    references = [p for p in ("baseline", "keep", "random") if ctx.phases.get(p)]
+    references = [p for p in ("baseline", "keep", "random", "seek") if ctx.phases.get(p)]
     tests = {
         ref: {
             (r["scenario"], r["cls"]): r

@@ -101,15 +101,19 @@ def policy_html(h: dict[str, Any]) -> str:
                     fmt(v.get("av_reward_eval"), 4),
                     fmt(v.get("av_reward_keep"), 4),
                     fmt(v.get("av_reward_random"), 4),
+                    fmt(v.get("av_reward_seek"), 4),
                     _diff(v, "keep"),
                     _diff(v, "random"),
+                    _diff(v, "seek"),
                     _split(split.get(p["scenario"], {}), "movers"),
                     _split(split.get(p["scenario"], {}), "stayers"),
                     " / ".join(
                         fmt(v.get(f"av_speed_{k}_mps"), 3)
-                        for k in ("eval", "keep", "random", "baseline")
+                        for k in ("eval", "keep", "random", "seek", "baseline")
                     ),
-                    " / ".join(f"{v.get(f'n_{k}') or 0}" for k in ("eval", "keep", "random")),
+                    " / ".join(
+                        f"{v.get(f'n_{k}') or 0}" for k in ("eval", "keep", "random", "seek")
+                    ),
                 ],
                 FAILED_STYLE if p.get("status") == "failed" else "",
             )
@@ -121,12 +125,14 @@ def policy_html(h: dict[str, Any]) -> str:
             "AV reward, DQN",
             "AV reward, keep",
             "AV reward, random",
+            "AV reward, seek",
             "DQN − keep (± s.e.)",
             "DQN − random (± s.e.)",
+            "DQN − seek (± s.e.)",
             "DQN − keep, AVs that changed lane: AVs; m/s; reward",
             "DQN − keep, the other AVs: AVs; m/s; reward",
-            "AV speed DQN / keep / random / no control [m/s]",
-            "episodes DQN / keep / random",
+            "AV speed DQN / keep / random / seek / no control [m/s]",
+            "episodes DQN / keep / random / seek",
         ],
         body,
         "policy",
@@ -134,6 +140,7 @@ def policy_html(h: dict[str, Any]) -> str:
     return (
         "<section id='policy-check'>"
         f"<p class='policy-line' style='{style}'>{_esc(line)}</p>"
+        f"<p class='policy-line'>{_esc(policy['seek_line'])}.</p>"
         f"{table}<p class='note'>AV reward: {_esc(REWARD_IS)}; the DQN must earn more than "
         "both `keep` (its AVs never ask to change lane) and `random` (a uniformly random "
         "possible action every step) on the same seeds. The split pairs each AV with the same "

@@ -20,9 +20,14 @@ PHASE_SCALE = alt.Scale(
     domain=[PHASE_LABELS["eval"], PHASE_LABELS["baseline"]], range=[DRL_COLOR, BASELINE_COLOR]
 )
 # the policies an eval (DRL) episode is compared with on the same seeds
-POLICY_LABELS = PHASE_LABELS | {"keep": "keep (never change lane)", "random": "random changes"}
+POLICY_LABELS = PHASE_LABELS | {
+    "keep": "keep (never change lane)",
+    "random": "random changes",
+    "seek": "lane seeker",
+}
 POLICY_SCALE = alt.Scale(
-    domain=list(POLICY_LABELS.values()), range=[DRL_COLOR, BASELINE_COLOR, "#7f7f7f", "#ff9f1c"]
+    domain=list(POLICY_LABELS.values()),
+    range=[DRL_COLOR, BASELINE_COLOR, "#7f7f7f", "#ff9f1c", "#9467bd"],
 )
 PARETO_SCALE = alt.Scale(
     domain=["Pareto-efficient", "not Pareto-efficient", "not judged"],

@@ -1,11 +1,13 @@
 -- policy_check: per run and scenario, whether the trained DQN (`eval`) earns its own AVs more
--- reward than the comparators on the same seeds: `keep` (AVs never ask to change lane) and
--- `random` (a uniformly random possible action each step), both under the DQN's lane-change
--- mode. Per phase: the episodes, the mean AV reward per episode (the DQN's reward summed over
+-- reward than the comparators on the same seeds: `keep` (AVs never ask to change lane),
+-- `random` (a uniformly random possible action each step) and `seek` (the lane seeker: each AV
+-- asks for the possible adjacent lane whose nearest vehicle ahead is faster, by more than
+-- `control.seek_gain_mps`), all under the DQN's lane-change mode. Per phase: the episodes, the mean AV reward per episode (the DQN's reward summed over
 -- the AVs and the steps at t >= from_s, by default the run's `sim.loading_s` from `config`; the
 -- baseline has no reward), and the mean AV and HV speeds over the same vehicle-steps (the
--- baseline's too). `dqn_beats_keep` / `dqn_beats_random`: the eval mean above the comparator's
--- (`keep_diff` / `random_diff`: eval minus comparator, with `keep_diff_se` / `random_diff_se`
+-- baseline's too). `dqn_beats_keep` / `dqn_beats_random` / `dqn_beats_seek`: the eval mean
+-- above the comparator's (`keep_diff` / `random_diff` / `seek_diff`: eval minus comparator,
+-- with `keep_diff_se` / `random_diff_se` / `seek_diff_se`
 -- the standard error of the mean of the per-seed paired differences, eval episode e against
 -- the comparator's episode e on the same seed); null where either phase is missing.
 -- `same_as_keep`: every eval episode has its keep twin's steps hash, so the DQN's AVs behaved
@@ -29,7 +31,7 @@ with per_episode as (
     from step_stats_defaults as s
     inner join config as c on s.run = c.run
     where
-        s.phase in ('baseline', 'eval', 'keep', 'random')
+        s.phase in ('baseline', 'eval', 'keep', 'random', 'seek')
         and s.t >= coalesce(from_s, c.loading_s)
     group by s.run, s.phase, s.scenario, s.episode
 ),
@@ -63,7 +65,7 @@ paired as (
             d.run = c.run
             and d.scenario = c.scenario
             and d.episode = c.episode
-            and c.phase in ('keep', 'random')
+            and c.phase in ('keep', 'random', 'seek')
     where d.phase = 'eval'
     group by d.run, d.scenario, c.phase
 ),
@@ -107,7 +109,11 @@ wide as (
         any_value(hv_speed_mps) filter (where phase = 'eval') as hv_speed_eval_mps,
         any_value(hv_speed_mps) filter (where phase = 'keep') as hv_speed_keep_mps,
         any_value(hv_speed_mps) filter (where phase = 'random') as hv_speed_random_mps,
-        any_value(hv_speed_mps) filter (where phase = 'baseline') as hv_speed_baseline_mps
+        any_value(hv_speed_mps) filter (where phase = 'baseline') as hv_speed_baseline_mps,
+        any_value(n_episodes) filter (where phase = 'seek') as n_seek,
+        any_value(av_reward) filter (where phase = 'seek') as av_reward_seek,
+        any_value(av_speed_mps) filter (where phase = 'seek') as av_speed_seek_mps,
+        any_value(hv_speed_mps) filter (where phase = 'seek') as hv_speed_seek_mps
     from per_phase
     group by run, scenario
 ),
@@ -122,12 +128,17 @@ final as (
         w.av_reward_eval > w.av_reward_keep as dqn_beats_keep,
         w.av_reward_eval > w.av_reward_random as dqn_beats_random,
         t.same_as_keep,
-        t.random_same_as_keep
+        t.random_same_as_keep,
+        w.av_reward_eval - w.av_reward_seek as seek_diff,
+        ps.diff_se as seek_diff_se,
+        w.av_reward_eval > w.av_reward_seek as dqn_beats_seek
     from wide as w
     left join paired as pk
         on w.run = pk.run and w.scenario = pk.scenario and pk.comparator = 'keep'
     left join paired as pr
         on w.run = pr.run and w.scenario = pr.scenario and pr.comparator = 'random'
+    left join paired as ps
+        on w.run = ps.run and w.scenario = ps.scenario and ps.comparator = 'seek'
     left join twins as t on w.run = t.run and w.scenario = t.scenario
 )
 

@@ -17,7 +17,7 @@ with final as (
             and bl.phase = 'baseline'
             and bl.scenario = ev.scenario
             and bl.episode = ev.episode
-    where ev.phase in ('eval', 'keep', 'random') and bl.seed is distinct from ev.seed
+    where ev.phase in ('eval', 'keep', 'random', 'seek') and bl.seed is distinct from ev.seed
 )
 
 select * from final
