@@ -111,14 +111,15 @@ class FleetLearner:
     buffer: ReplayBuffer
     stored: list[int] = field(default_factory=list)
     fleets: tuple[int, ...] = ()  # the codes of the fleets that drive by it
+    every_fleet: bool = True  # it learns from every AV (no other network)
 
     def store(self, obs: Observation, action: np.ndarray, nxt: Observation) -> int:
         """Put its fleets' AVs' transitions (s, a, r, s', possible actions of s') into the
         buffer; how many."""
-        mine = np.flatnonzero(np.isin(obs.fleet, self.fleets))
+        mine = ALL if self.every_fleet else np.flatnonzero(np.isin(obs.fleet, self.fleets))
         a = action[mine].astype(np.int64)
         self.buffer.add(obs.states[mine], a, nxt.reward[mine], nxt.states[mine], nxt.mask[mine])
-        return len(mine)
+        return len(a)
 
 
 def new_learners(profile: Profile, scenario: str) -> list[FleetLearner]:
@@ -130,5 +131,6 @@ def new_learners(profile: Profile, scenario: str) -> list[FleetLearner]:
         learner = Learner.new(cfg, size, network_seed(profile, scenario, key))
         buffer = ReplayBuffer(cfg.buffer_size, size)
         fleets = tuple(k for k, f in enumerate(profile.av_fleets()) if f.network == network)
-        out.append(FleetLearner(network, key, learner, buffer, fleets=fleets))
+        every = len(fleets) == len(profile.av_fleets())
+        out.append(FleetLearner(network, key, learner, buffer, fleets=fleets, every_fleet=every))
     return out

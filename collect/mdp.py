@@ -52,7 +52,8 @@ def build_states(
     k = min(n_slots, d2.shape[1])
     # the k nearest of each row in order of distance, ties by vehicle index (a stable sort of
     # columns in index order: one sort, where a partition and then a lexsort took 2.6 times as
-    # long); slots beyond the vehicles in range are zeroed below
+    # long, and a sort of only the pairs within the circle was no faster); slots beyond the
+    # vehicles in range are zeroed below
     order = np.argsort(d2, axis=1, kind="stable")[:, :k]
     present = np.isfinite(np.take_along_axis(d2, order, axis=1))
     return encode_states(s, agents, order, present, cfg, lanes, ring_m, out)
@@ -104,34 +105,34 @@ def _lane_slots(
     neighbours within the sensing circle fall into buckets by lane offset (-(lanes-1) ..
     lanes-1) and side (ahead, behind); each bucket holds its `k` nearest along the ring, nearest
     first, so the leader in the agent's own lane is always in the same slot."""
-    m, n = len(agents), len(s.cls)
+    m = len(agents)
     offsets = 2 * lanes - 1
     buckets = 2 * offsets
     k = neighbour_slots(cfg.state_size) // buckets
     x, y, u = s.x_m, s.y_m, s.speed_mps
     lane = s.lane.astype(np.int64)
     d2 = np.square(x[agents, None] - x[None, :]) + np.square(y[agents, None] - y[None, :])
-    ahead = (s.pos_m[None, :] - s.pos_m[agents, None] + ring_m / 2) % ring_m - ring_m / 2
-    offset = lane[None, :] - lane[agents, None]
-    bucket = (offset + lanes - 1) * 2 + (ahead < 0)
     seen = d2 <= cfg.sensing_radius_m**2
     seen[np.arange(m), agents] = False  # an agent is not its own neighbour
-    bucket = np.where(seen, bucket, buckets)  # unseen vehicles sort last, in no bucket
-    key = bucket * (2 * ring_m) + np.abs(ahead)
-    order = np.argsort(key, axis=1, kind="stable")
-    sorted_bucket = np.take_along_axis(bucket, order, axis=1)
-    counts = (sorted_bucket[:, :, None] == np.arange(buckets)).sum(axis=1)
-    starts = np.concatenate([np.zeros((m, 1), np.int64), np.cumsum(counts, axis=1)], axis=1)
-    rank = np.arange(n)[None, :] - np.take_along_axis(starts, sorted_bucket, axis=1)
-    keep = (sorted_bucket < buckets) & (rank < k)
-    rows, cols = np.nonzero(keep)
-    j = order[rows, cols]
-    slot = sorted_bucket[rows, cols] * k + rank[rows, cols]
+    # only the pairs (agent row, vehicle) within the circle, in row then vehicle-index order
+    pair_row, pair_j = np.nonzero(seen)
+    me = agents[pair_row]
+    pair_ahead = (s.pos_m[pair_j] - s.pos_m[me] + ring_m / 2) % ring_m - ring_m / 2
+    pair_offset = lane[pair_j] - lane[me]
+    pair_bucket = (pair_offset + lanes - 1) * 2 + (pair_ahead < 0)
+    # by row, bucket, distance along the ring; ties by vehicle index (a stable sort)
+    order = np.lexsort((np.abs(pair_ahead), pair_bucket, pair_row))
+    group = pair_row[order] * buckets + pair_bucket[order]  # nondecreasing
+    rank = np.arange(len(order)) - np.searchsorted(group, group, side="left")
+    kept = order[rank < k]
+    rows, j = pair_row[kept], pair_j[kept]
+    ahead, offset = pair_ahead[kept], pair_offset[kept]
+    slot = pair_bucket[kept] * k + rank[rank < k]
     top = max(lanes - 1, 1)
     feats = np.stack(
         [
-            ahead[rows, j] / cfg.sensing_radius_m,
-            offset[rows, j] / top,
+            ahead / cfg.sensing_radius_m,
+            offset / top,
             u[j] / cfg.speed_scale_mps,
             lane[j] / top,
             np.where(s.cls[j] == AV, 1.0, -1.0),
