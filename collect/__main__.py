@@ -1,10 +1,13 @@
 """python -m collect run --profile demo|smoke|paper|idm|bench|FILE.toml [--lake] [--run]
 [--scenarios] [--phases] [--workers N] [--executor pool|ray [--address auto|HOST:PORT]];
-python -m collect verify --run R --phase P --scenario S --episode E"""
+python -m collect verify --run R --phase P --scenario S --episode E;
+python -m collect audit [--profile] [--scenarios] [--episodes] [--sim-s] [--settings] [--cuts]
+[--out FILE] (also `ringlake audit`)"""
 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -146,10 +149,42 @@ def main(argv: list[str] | None = None) -> int:
     verify.add_argument("--phase", required=True, choices=PHASES)
     verify.add_argument("--scenario", required=True)
     verify.add_argument("--episode", required=True, type=int)
+    audit = sub.add_parser("audit", help="the physics audit: lane changes without learning")
+    audit.add_argument("--profile", default="repro", help=f"{profiles} or a TOML file")
+    audit.add_argument("--scenarios", help="comma-separated (default: the profile's)")
+    audit.add_argument("--episodes", type=int, default=2, help="per scenario (default 2)")
+    audit.add_argument("--sim-s", type=float, help="episode length [s] (default: the profile's)")
+    audit.add_argument("--settings", help="comma-separated request settings (default: all)")
+    audit.add_argument("--cuts", help="comma-separated ring cuts (default: all)")
+    audit.add_argument("--out", help="also write the table to this file")
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     if args.command == "verify":
         return verify_command(args)
+    if args.command == "audit":
+        return audit_command(args, shlex.join(["ringlake", *argv]))
     return run_command(args)
+
+
+def audit_command(args: argparse.Namespace, command: str) -> int:
+    """Print the audit's table (and write it to --out); exit 2 on bad input, nothing written."""
+    from collect import audit
+
+    try:
+        profile, scenarios, settings, cuts = audit.prepare(
+            load_profile(args.profile),
+            args.scenarios,
+            args.episodes,
+            args.sim_s,
+            args.settings,
+            args.cuts,
+            args.out,
+        )
+    except ProfileError as e:
+        return _usage_error(str(e))
+    text = audit.run(profile, scenarios, args.episodes, settings, cuts, command, args.out)
+    print(text, end="")
+    return 0
 
 
 def verify_command(args: argparse.Namespace) -> int:

@@ -315,14 +315,22 @@ class RingSim:
         change out in the coming step (`vehicle.couldChangeLane`: no other vehicle's gap
         violated), so that a chosen change happens and pays its penalty, and a refused request
         is never an action."""
-        mask = action_mask(lane[self.agents], self.profile.ring.lanes)
         if self.profile.control.mask_unsafe_changes:
-            ids, state = self.ids, self._lane_change_state
-            for column, direction in ((ACTION_LEFT, 1), (ACTION_RIGHT, -1)):
-                rows = np.flatnonzero(mask[:, column])
-                mask[rows, column] = [
-                    could_change(state(ids[self.agents[k]], direction), direction) for k in rows
-                ]
+            return self.sumo_verdicts(lane)
+        return action_mask(lane[self.agents], self.profile.ring.lanes)
+
+    def sumo_verdicts(self, lane: np.ndarray) -> np.ndarray:
+        """SUMO's verdict on each AV's changes now, bool [len(agents), 3], whatever the mask
+        setting: keep always; left and right where the lane exists and `could_change` holds
+        (`vehicle.couldChangeLane`). Read after a step, it predicts the coming step (the
+        `collect.audit` checks how well)."""
+        mask = action_mask(lane[self.agents], self.profile.ring.lanes)
+        ids, state = self.ids, self._lane_change_state
+        for column, direction in ((ACTION_LEFT, 1), (ACTION_RIGHT, -1)):
+            rows = np.flatnonzero(mask[:, column])
+            mask[rows, column] = [
+                could_change(state(ids[self.agents[k]], direction), direction) for k in rows
+            ]
         return mask
 
     def close(self) -> None:

@@ -1,9 +1,10 @@
-"""ringlake collect | catalog | sql | shell | check | summary | report | replay  [...]
+"""ringlake collect | catalog | audit | sql | shell | check | summary | report | replay  [...]
 
 `collect` runs `python -m collect run` with the same arguments, then builds the lake's catalog
 with the relations of `queries`; `catalog` builds it alone. The other commands pass their
-arguments to the package that owns them: `sql`, `shell`, `check` to `lake`, `summary` to
-`queries`, `report`, `replay` to `viz`.
+arguments to the package that owns them: `audit` (the physics audit, `collect.audit`) to
+`collect`, `sql`, `shell`, `check` to `lake`, `summary` to `queries`, `report`, `replay` to
+`viz`.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from queries.install import install
 
 # command -> (the package CLI's main, the arguments put before the user's)
 PASS_THROUGH: dict[str, tuple[Callable[[list[str]], int | None], list[str]]] = {
+    "audit": (collect.__main__.main, ["audit"]),
     "sql": (lake.__main__.main, ["sql"]),
     "shell": (lake.__main__.main, ["shell"]),
     "check": (lake.__main__.main, ["check"]),
