@@ -18,14 +18,14 @@ from conftest import ROOT, run_cli
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test
 
-from collect.mdp import build_states, reward
 from collect.env import RingEnv, RingGymEnv, agent_name
+from collect.mdp import build_states, reward
 from collect.profile import Profile, load_profile, profile_from_dict
 from collect.scenario import AV
 from collect.seeds import eval_seed
 from collect.sim import ACTION_KEEP, ACTION_LEFT, action_mask
-from lake.catalog import connect
 from lake import read
+from lake.catalog import connect
 from lake.writer import episode_file, run_json_path
 from queries.relations import RELATIONS, fetch
 
