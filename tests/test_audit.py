@@ -126,7 +126,7 @@ def test_every_request_into_an_empty_lane_is_carried_out_under_mode_768() -> Non
     """Known answer on real SUMO: under mode 768 (SUMO checks the gaps of the target lane and
     nothing else) a seeker's request into an adjacent lane with no vehicle within 50 m ahead or
     behind is carried out in the coming step, every one (measured 57 of 57 in three 600 s
-    d25_av50 episodes; couldChangeLane said yes to 48 of them, see docs/physics-audit.md).
+    d25_av50 episodes of seeds 1-3; couldChangeLane said yes to 48 of them, docs/physics-audit.md).
     And no AV changes lane unasked."""
     scenario = "d25_av50"
     p = SETTINGS[0].control(profile(scenario, 400.0))
@@ -147,8 +147,8 @@ def test_every_request_into_an_empty_lane_is_carried_out_under_mode_768() -> Non
                         continue
                     into_empty += 1
                     carried += int(done[k] == direction)
-    assert into_empty >= 15
-    assert carried == into_empty
+    assert into_empty >= 15, into_empty
+    assert carried == into_empty, (carried, into_empty)
 
 
 def test_audit_cli_writes_the_table(tmp_path) -> None:
