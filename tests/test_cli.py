@@ -36,7 +36,7 @@ MISUSES: list[tuple[str, tuple[str, ...], tuple[str, ...]]] = [
     (
         "ringlake",
         ("collect", "--profile", "nope"),
-        ("'nope'", "bench, demo, idm, paper, repro, smoke"),
+        ("'nope'", "bench, demo, idm, paper, repro, repro_assertive, smoke"),
     ),
     ("ringlake", ("sql", "--max-rows", "0", "select 1"), ("--max-rows", "at least 1")),
     ("ringlake", ("shell", "--bogus"), ("--bogus", "--lake")),

@@ -9,7 +9,6 @@ import shutil
 from pathlib import Path
 
 import duckdb
-import numpy as np
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
@@ -357,8 +356,8 @@ def test_a_shared_network_learns_from_both_fleets(tmp_path: Path) -> None:
     profile = dataclasses.replace(profile, train=dataclasses.replace(profile.train, episodes=2))
     assert profile.networks() == ("solo",)
     (net,) = new_learners(profile, SCENARIO)
-    av_fleet = np.array([0, 1, 2, 0, 1, 2], np.int8)
-    assert net.rows(profile, av_fleet).tolist() == [0, 1, 3, 4]
+    assert net.fleets == (0, 1) and not net.every_fleet  # solo's and pair's AVs, not the keepers
+
     solo = object()
     policies = fleet_policies(profile, {"solo": solo})
     assert policies[0] is solo and policies[1] is solo and policies[2] is not solo

@@ -24,7 +24,7 @@ from lake.writer import episode_files
 
 SMOKE = load_profile("smoke")
 # episodes per scenario: baseline, eval, keep and random on the evaluation seeds, then training
-PER_SCENARIO = 4 * SMOKE.eval.episodes + SMOKE.train.episodes
+PER_SCENARIO = (len(SMOKE.phases) - 1) * SMOKE.eval.episodes + SMOKE.train.episodes
 
 
 def test_every_file_has_the_contract_schema(smoke_lake: Path) -> None:

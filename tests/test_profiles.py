@@ -152,7 +152,7 @@ def test_shipped_profiles_load(name: str) -> None:
     if name == "paper":
         assert len(profile.scenarios) == 12 and profile.sim.sim_s == 1200.0
         # the paper's whole protocol: training, evaluation, its twins and the comparators
-        assert profile.phases == ("baseline", "train", "eval", "keep", "random")
+        assert profile.phases == ("baseline", "train", "eval", "keep", "random", "seek")
         assert (profile.train.episodes, profile.train.warmup_episodes) == (2000, 30)
         assert profile.train.sim_s == 1200.0 and profile.eval.episodes == 10
 

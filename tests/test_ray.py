@@ -98,11 +98,14 @@ def test_ray_cluster_writes_the_pools_lake_also_after_a_worker_is_killed(
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 0, f"{out}\n{err}"
     # the killed episode was redone by Ray's retry: every episode once, nothing left over
-    # every phase's episodes, keep and random included: one job per baseline, eval, keep and
-    # random episode and one per scenario's training
-    episodes = sum(len(SMOKE.scenarios) * SMOKE.eval.episodes for _ in ("baseline", "eval",
-                   "keep", "random")) + len(SMOKE.scenarios) * SMOKE.train.episodes  # fmt: skip
-    jobs = 4 * len(SMOKE.scenarios) * SMOKE.eval.episodes + len(SMOKE.scenarios)
+    # every phase's episodes, the comparators included: one job per baseline, eval, keep,
+    # random and seek episode and one per scenario's training
+    untrained = [p for p in SMOKE.phases if p != "train"]
+    episodes = (
+        len(untrained) * len(SMOKE.scenarios) * SMOKE.eval.episodes
+        + len(SMOKE.scenarios) * SMOKE.train.episodes
+    )
+    jobs = len(untrained) * len(SMOKE.scenarios) * SMOKE.eval.episodes + len(SMOKE.scenarios)
     assert f"{episodes} episode(s) written, 0 already committed" in out
     assert f"ray: {jobs} job(s) on 2 node(s)" in out  # both nodes ran jobs
     # the progress log (stderr is a pipe: lines, not a bar) got the tasks' reports from inside

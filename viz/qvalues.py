@@ -99,6 +99,9 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
     cls = np.where(grid["is_av"][0], CLASSES.index("AV"), CLASSES.index("HV")).astype(np.int8)
     out_t, out_veh, out_q, out_mask, out_rec = [], [], [], [], []
     decided = np.flatnonzero(~np.ma.getmaskarray(action)[:, agents].all(axis=1))
+    # the last row's action is keep by the environment's convention, never carried out (the
+    # episode ends there): not a decision of the policy
+    decided = decided[decided < steps - 1]
     with torch.no_grad():
         for i in decided:
             state = SimpleNamespace(  # the parts of collect.sim.StepState the state reads
