@@ -28,8 +28,8 @@ LAKE = ("--lake", "{lake}")  # the session's smoke lake, for what needs a real o
 
 # (entry point, arguments, what the one line must name)
 MISUSES: list[tuple[str, tuple[str, ...], tuple[str, ...]]] = [
-    ("ringlake", (), ("a command is needed", "collect, catalog, sql, shell, check, summary")),
-    ("ringlake", ("colect",), ("'colect'", "collect, catalog, sql, shell, check, summary")),
+    ("ringlake", (), ("a command is needed", "collect, catalog, audit, sql, shell, check")),
+    ("ringlake", ("colect",), ("'colect'", "collect, catalog, audit, sql, shell, check")),
     ("ringlake", ("catalog", "--lakee", "x"), ("--lakee", "--lake, --as-of")),
     ("ringlake", ("catalog", "--as-of", "x"), ("--as-of", "'x'")),
     ("ringlake", ("collect", "--workerz", "1"), ("--workerz", "--profile", "--workers")),

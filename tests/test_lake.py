@@ -81,6 +81,7 @@ def test_catalog_reads_partitions_with_keys_from_any_directory(smoke_lake: Path,
         "eval": SMOKE.eval.episodes,
         "keep": SMOKE.eval.episodes,
         "random": SMOKE.eval.episodes,
+        "seek": SMOKE.eval.episodes,
         "train": SMOKE.train.episodes,
     }
     assert got == [

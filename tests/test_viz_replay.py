@@ -248,10 +248,11 @@ def test_dqn_replay_has_every_avs_q_values_at_its_decisions(
     chunks = read_rrd(path)
     key = DQN_KEY
     with connect(moving_lake) as con:
+        # the last row's action is keep by convention (never carried out): no decision
         decisions = con.execute(
             f"select veh, t, action from steps where {WHERE} and action is not null "
-            "order by veh, t",
-            list(key),
+            f"and t < (select max(t) from steps where {WHERE}) order by veh, t",
+            list(key) * 2,
         ).fetchall()
     by_av: dict[int, list[tuple[float, int]]] = defaultdict(list)
     for veh, t, action in decisions:

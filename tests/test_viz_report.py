@@ -228,7 +228,7 @@ def test_report_draws_every_figure_offline(report: Path, smoke_lake: Path, drawn
     keys = expected_keys(report)
     with connect(smoke_lake) as con:
         phases = {p for (p,) in con.execute("select distinct phase from episodes").fetchall()}
-    assert phases == {"train", "eval", "baseline", "keep", "random"}
+    assert phases == {"train", "eval", "baseline", "keep", "random", "seek"}
     # a full lake draws every figure but the IDM rings' error (the smoke run has no rings) and
     # the fleets' split (it has one fleet; tests/test_fleets.py draws it)
     assert keys == [key for key, *_ in FIGURES if key not in ("idm_error", "fleets")]
@@ -496,10 +496,11 @@ def test_report_of_a_failed_training_says_so_in_red_first(honest: Path, tmp_path
     assert seen["line"].startswith("FAILED: training: the DQN's AVs earn no more reward")
     assert "d40_av50" in seen["line"] and seen["color"] == "rgb(214, 39, 40)"
     rows = {r[1]: r for r in seen["rows"]}  # per scenario: the rewards and the differences
-    assert rows["d40_av50"][3:8] == ["412", "422", "382", "-10", "30"]
-    assert rows["d70_av50"][3:8] == ["422", "382", "342", "40", "80"]
+    # DQN, keep, random, seek (none in this lake), DQN - keep, DQN - random, DQN - seek
+    assert rows["d40_av50"][3:10] == ["412", "422", "382", "—", "-10", "30", "—"]
+    assert rows["d70_av50"][3:10] == ["422", "382", "342", "—", "40", "80", "—"]
     # no AV changed lane: all of DQN - keep is the other AVs'
-    assert rows["d40_av50"][8] == "—" and rows["d40_av50"][9].endswith("; -10")
+    assert rows["d40_av50"][10] == "—" and rows["d40_av50"][11].endswith("; -10")
     # the Pareto verdict covers both scenarios: d70_av50 is not judged, so no τ is given
     assert seen["pareto"].startswith("Pareto verdict over all 2 mixed-traffic scenarios")
     assert "not established" in seen["pareto"]
