@@ -101,6 +101,14 @@ def _discard(batch: object) -> None:
     """Where the rows of an episode that is not recorded go."""
 
 
+def _actions_in_range(chosen: np.ndarray) -> bool:
+    """Whether every action is an integer 0 (keep), 1 (left) or 2 (right); two reductions, a
+    quarter of `np.isin`'s cost on every step."""
+    if not np.issubdtype(chosen.dtype, np.integer):
+        return bool(np.isin(chosen, (0, 1, 2)).all())  # e.g. floats 1.0: whole values only
+    return chosen.size == 0 or (int(chosen.min()) >= 0 and int(chosen.max()) <= 2)
+
+
 class RingEnv(ParallelEnv):
     """The ring as a PettingZoo parallel environment: one agent per AV of `scenario`.
 
@@ -230,7 +238,7 @@ class RingEnv(ParallelEnv):
         if obs is None or obs.truncated:
             raise RuntimeError("step() outside an episode: call reset() first")
         chosen = np.asarray(actions)
-        if chosen.shape != (len(sim.agents),) or not np.isin(chosen, (0, 1, 2)).all():
+        if chosen.shape != (len(sim.agents),) or not _actions_in_range(chosen):
             raise ValueError(
                 f"actions: must be {len(sim.agents)} values in 0 (keep), 1 (left), 2 (right)"
             )
