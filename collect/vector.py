@@ -174,7 +174,25 @@ def _serve(conn: Any, args: tuple, progress_queue: Any) -> None:
         conn.close()
 
 
-class ProcessEnvs:
+class _RemoteEnvs:
+    """K environments elsewhere: each method is one call of the same name on the first
+    len(payloads) environments (`_call`), answered in their order."""
+
+    def _call(self, method: str, payloads: list[tuple]) -> list[Any]:
+        raise NotImplementedError
+
+    def reset(self, seeds: list[int], episodes: list[int], record: bool) -> list[Observation]:
+        payloads = [(s, e, record) for s, e in zip(seeds, episodes, strict=True)]
+        return self._call("reset", payloads)
+
+    def step(self, actions: list[np.ndarray]) -> list[Observation]:
+        return self._call("step", [(a,) for a in actions])
+
+    def finish(self, extras: list[dict[str, Any]]) -> list[Any]:
+        return self._call("finish", [(x,) for x in extras])
+
+
+class ProcessEnvs(_RemoteEnvs):
     """K environments, each in a spawned process of this machine (fork would let libsumo be
     inherited), kept for the vector's life."""
 
@@ -189,7 +207,6 @@ class ProcessEnvs:
             theirs.close()
             self._conns.append(mine)
             self._procs.append(proc)
-        self._started = 0
 
     def __enter__(self) -> ProcessEnvs:
         return self
@@ -223,19 +240,8 @@ class ProcessEnvs:
                 raise error
         return [value for _, value in answers]
 
-    def reset(self, seeds: list[int], episodes: list[int], record: bool) -> list[Observation]:
-        self._started = len(seeds)
-        payloads = [(s, e, record) for s, e in zip(seeds, episodes, strict=True)]
-        return self._call("reset", payloads)
 
-    def step(self, actions: list[np.ndarray]) -> list[Observation]:
-        return self._call("step", [(a,) for a in actions])
-
-    def finish(self, extras: list[dict[str, Any]]) -> list[Any]:
-        return self._call("finish", [(x,) for x in extras])
-
-
-class RayEnvs:
+class RayEnvs(_RemoteEnvs):
     """K environments, each a Ray actor holding one CPU (the loop's own task lends its CPU)."""
 
     def __init__(self, k: int, args: tuple, progress_queue: Any = None) -> None:
@@ -256,16 +262,6 @@ class RayEnvs:
         slots = self._slots[: len(payloads)]
         calls = [getattr(s, method).remote(*p) for s, p in zip(slots, payloads, strict=True)]
         return self._ray.get(calls)
-
-    def reset(self, seeds: list[int], episodes: list[int], record: bool) -> list[Observation]:
-        payloads = [(s, e, record) for s, e in zip(seeds, episodes, strict=True)]
-        return self._call("reset", payloads)
-
-    def step(self, actions: list[np.ndarray]) -> list[Observation]:
-        return self._call("step", [(a,) for a in actions])
-
-    def finish(self, extras: list[dict[str, Any]]) -> list[Any]:
-        return self._call("finish", [(x,) for x in extras])
 
 
 class _RaySlot:
