@@ -69,7 +69,7 @@ from collect.fleets import (
     new_learners,
     scripted,
 )
-from collect.profile import Profile
+from collect.profile import Dqn, Profile
 from collect.seeds import eval_seed, learner_rng, network_seed, seed_episode, train_seed
 from collect.vector import Envs, open_envs
 from lake import read
@@ -89,7 +89,7 @@ def run_loop(
     episodes: list[int],
     policies: list[Sequence[Policy]],
     nets: Sequence[FleetLearner] = (),
-    cfg: Any = None,
+    cfg: Dqn | None = None,
     learning: int = 0,
     record: bool = True,
 ) -> tuple[list[list[int]], list[float]]:
