@@ -27,8 +27,6 @@ import numpy as np
 from collect.env import Observation, Progress, RingEnv
 from lake.writer import AlreadyCommitted, EpisodeWriter, StepsHasher, episode_record
 
-ENVS_ON = ("process", "ray")  # where a vector's environments live when there are several
-
 
 class CommitMismatch(RuntimeError):
     """An episode played again (a round cut short, replayed) whose steps differ from the
