@@ -10,7 +10,7 @@ bench wraps the simulation's `reset`/`step`, the state building (`observe`), the
 
 Then the paper profile's projected wall time with each scenario priced at its own vehicle count
 (`projection_figures`): on this machine's cores, and on RAY_NODES two-core Ray nodes with
-`train.actors` = K per scenario where the cores exceed two per scenario (README, "Benchmark").
+`train.actors` = K per scenario where the cores exceed two per scenario (docs/benchmark.md).
 """
 
 from __future__ import annotations

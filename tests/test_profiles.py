@@ -226,11 +226,9 @@ def test_every_profile_of_the_project_loads(tmp_path: Path) -> None:
 
     root = Path(__file__).resolve().parent.parent
     paths = sorted((root / "collect" / "profiles").glob("*.toml"))
-    # sections 1-6 of docs/dqn-investigation.md ran `dqnexp.py` against commit afe7662: their
-    # profiles hold that code's keys (`checkpoint_every`, an `[exp]` table), not today's
-    legacy = {"base", "base30", *(f"r{i}" for i in range(1, 13))}
-    experiments = sorted((root / "docs" / "experiments").glob("*.toml"))
-    paths += [p for p in experiments if p.stem.split("_")[0] not in legacy]
+    # every experiment profile kept in the tree runs with today's collect (the scripts and
+    # profiles of docs/dqn-investigation.md sections 1-6 live in git history, at 330b18e)
+    paths += sorted((root / "docs" / "experiments").glob("*.toml"))
     for name, text in (("sweep_bench", PROFILE), ("sweep_bench_long", LONG_PROFILE)):
         (tmp_path / f"{name}.toml").write_text(text)
         paths.append(tmp_path / f"{name}.toml")
