@@ -37,7 +37,7 @@ class Parameter:
 @dataclass(frozen=True)
 class Relation:
     name: str
-    kind: str  # "macro", "view" or "table"
+    kind: str  # "macro", "view", "table" or "value" (`parameter_defaults`)
     group: str  # the folder of its .sql file (GROUPS gives the order)
     parameters: tuple[Parameter, ...]
     columns: tuple[tuple[str, str], ...]  # (name, DuckDB type) in output order
@@ -106,8 +106,11 @@ def _signatures(con: duckdb.DuckDBPyConnection, tmp: Path) -> dict[str, tuple[Pa
         for part in _split_top_level(rest[: _closing(rest)]):
             name, _, default = (s.strip() for s in part.partition(":="))
             expression = "(" in default and not default.startswith("'")
-            if expression:  # e.g. a list, which DuckDB writes as casts: shown as its value
-                (default,) = con.execute(f"select cast(({default}) as varchar)").fetchone()
+            if expression:  # `parameter_defaults().h_s`, a list written as casts: its value
+                default, kind = con.execute(
+                    f"select cast(({default}) as varchar), typeof({default})"
+                ).fetchone()
+                default = f"'{default}'" if kind == "VARCHAR" else default
             params.append(Parameter(name, default or None))
         found[match["name"]] = tuple(params)
     return found
@@ -130,6 +133,8 @@ def _columns(con: duckdb.DuckDBPyConnection, name: str, kind: str, params) -> tu
     if kind == "macro":
         required = ", ".join("null" for p in params if p.default is None)
         source = f"{name}({required})"
+    elif kind == "value":  # one struct: its fields as columns
+        source = f"(select unnest({name}()))"
     else:
         source = name
     return tuple((c, t) for c, t, *_ in con.execute(f"describe select * from {source}").fetchall())

@@ -26,9 +26,13 @@ SQL_DIR = Path(__file__).resolve().parent / "sql"
 # the values bound into a file's `$name` parameters when it runs
 BOUND = {"units": SQL_FACTORS}
 
+# the one scalar macro that declares every parameter's default (`parameter_defaults()`: a struct)
+PARAMETERS = "parameter_defaults"
+
 MANIFEST = (
     # staging: what every metric reads
     "catalog_relations",
+    "parameter_defaults",
     "unit_factors",
     "units",
     "config",
@@ -85,13 +89,15 @@ MANIFEST = (
 # pass over steps each at most: `step_stats` (every per-step value, one row per step;
 # `step_counts`, `platoon_links`, `hellinger` and `policy_check` select from it) and `edie_cells`;
 # and `lane_change_freq`, from `step_stats()` (i.e. its table at the defaults) and the vehicles.
-DEFAULTS = tuple(n.removesuffix("_defaults") for n in MANIFEST if n.endswith("_defaults"))
+DEFAULTS = tuple(
+    n.removesuffix("_defaults") for n in MANIFEST if n.endswith("_defaults") and n != PARAMETERS
+)
 
 
-def sql_files() -> dict[str, Path]:
-    """Every relation file under `queries/sql/`, by relation name (its file name)."""
+def sql_files(sql_dir: Path = SQL_DIR) -> dict[str, Path]:
+    """Every relation file under `sql_dir` (`queries/sql/`), by relation name (its file name)."""
     files: dict[str, Path] = {}
-    for path in sorted(SQL_DIR.glob("*/*.sql")):
+    for path in sorted(Path(sql_dir).glob("*/*.sql")):
         if path.stem in files:
             raise ValueError(f"{path}: relation {path.stem!r} is also in {files[path.stem]}")
         files[path.stem] = path
@@ -104,9 +110,10 @@ def create(con: duckdb.DuckDBPyConnection, name: str, files: dict[str, Path] | N
     con.execute((files or sql_files())[name].read_text(), BOUND.get(name))
 
 
-def install(con: duckdb.DuckDBPyConnection) -> None:
-    """Create every relation of `MANIFEST` in `con` (a catalog holding the lake's own views)."""
-    files = sql_files()
+def install(con: duckdb.DuckDBPyConnection, sql_dir: Path = SQL_DIR) -> None:
+    """Create every relation of `MANIFEST` in `con` (a catalog holding the lake's own views),
+    from the files under `sql_dir` (default `queries/sql/`; a test installs an edited copy)."""
+    files = sql_files(sql_dir)
     unlisted = sorted(set(files) - set(MANIFEST))
     if unlisted:
         raise ValueError(f"queries/sql: {', '.join(unlisted)} not in queries.install.MANIFEST")

@@ -34,7 +34,8 @@ def relation_sql(
     con: duckdb.DuckDBPyConnection, name: str, params: dict, run: str | None = None
 ) -> str:
     """`select * from name(p := $p, ...)` for a catalog macro (or `select * from name` for a
-    view), restricted to `where run = $run` when `run` is given; ValueError on unknown names."""
+    view or table; one row of its struct's fields for a value), restricted to `where run = $run`
+    when `run` is given; ValueError on unknown names."""
     relations = catalog_relations(con)
     kind, parameters = relations.get(name, (None, []))
     if kind == "macro":
@@ -42,6 +43,8 @@ def relation_sql(
         if unknown:
             raise ValueError(f"{name}() has no parameter {', '.join(unknown)}; takes {parameters}")
         source = f"{name}({', '.join(f'{p} := ${p}' for p in params)})"
+    elif kind == "value" and not params:
+        source = f"(select unnest({name}()))"
     elif kind is not None and not params:
         source = name
     else:

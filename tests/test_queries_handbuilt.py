@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from lake.catalog import build_catalog, connect, view_sql
 from lake.layout import DataFile, new_token
 from lake.schema import CLASSES, STEPS, VEHICLES
 from lake.writer import EpisodeWriter, episode_files, file_sha256, write_run
-from queries.install import BOUND, DEFAULTS, MANIFEST, install, sql_files
+from queries.install import BOUND, DEFAULTS, MANIFEST, SQL_DIR, install, sql_files
 from queries.relations import catalog_relations, fetch
 from queries.significance import lane_change_significance
 
@@ -844,6 +845,51 @@ def test_tables_hold_no_train_rows_and_train_rows_are_computed_from_steps(hand: 
                 assert got and got == want, (relation, phase)
         platoons = rows_of(con, "select phase, sum(n_av) as n_av from platoons() group by phase")
         assert {r["phase"]: r["n_av"] for r in platoons} == {p: 3 * 17 for p in PHASES}
+
+
+def test_a_changed_default_moves_every_dependent_number_and_no_cached_row_is_read(
+    hand: HandLake, tmp_path: Path
+) -> None:
+    """`parameter_defaults` is the one place of a default: a catalog installed with d0_m = -5
+    (no AV is linked) and dx_m = 500 (two sections) caches its tables at those values, its
+    relations give the new numbers at their defaults, and a caller asking for the old values
+    gets them computed from steps, never the cached rows."""
+    _three_phases(hand)
+    with hand.connect() as con:
+        platoons = rows_of(con, "select t, n_platoons from platoons() where phase = 'eval'")
+        sections = rows_of(con, "select distinct section from edie_cells() where phase = 'eval'")
+    assert sum(r["n_platoons"] for r in platoons) > 0 and len(sections) == 4
+    edited = tmp_path / "sql"
+    shutil.copytree(SQL_DIR, edited)
+    declared = edited / "staging" / "parameter_defaults.sql"
+    text = declared.read_text()
+    assert "'d0_m': 1.0," in text and "'dx_m': 250," in text
+    declared.write_text(text.replace("'d0_m': 1.0,", "'d0_m': -5.0,").replace("250,", "500,"))
+    build_catalog(hand.root, install=lambda con: install(con, edited))
+    with connect(hand.root) as con:
+        (defaults,) = fetch(con, "parameter_defaults").to_pylist()
+        assert (defaults["d0_m"], defaults["dx_m"], defaults["h_s"]) == (-5.0, 500, 1.0)
+        keys = rows_of(con, "select distinct computed_with from step_stats_defaults")
+        assert [k["computed_with"]["d0_m"] for k in keys] == [-5.0]
+        keys = rows_of(con, "select distinct computed_with from edie_cells_defaults")
+        assert [k["computed_with"]["dx_m"] for k in keys] == [500]
+        # every dependent number moved: no link at d0_m = -5, two sections of 500 m
+        moved = rows_of(con, "select t, n_platoons from platoons() where phase = 'eval'")
+        assert [r["t"] for r in moved] == [r["t"] for r in platoons]
+        assert {r["n_platoons"] for r in moved} == {0}
+        spatial = rows_of(con, "select sum(b) as b from spatial_org() where phase = 'eval'")
+        assert spatial[0]["b"] == 0
+        assert rows_of(
+            con, "select distinct section from edie_cells() where phase = 'eval' order by 1"
+        ) == [{"section": 0}, {"section": 1}]
+        # the old values are computed from steps, not read from the tables cached at the new ones
+        query = "select t, n_platoons from platoons(d0_m := 1.0) where phase = 'eval'"
+        assert "READ_PARQUET" in con.sql(f"explain {query}").fetchall()[0][1]
+        assert sorted(rows_of(con, query), key=lambda r: r["t"]) == sorted(
+            platoons, key=lambda r: r["t"]
+        )
+        query = "select distinct section from edie_cells(dx_m := 250) where phase = 'eval'"
+        assert len(rows_of(con, query)) == 4
 
 
 @pytest.mark.parametrize(

@@ -5,9 +5,9 @@
 -- equilibrium window are kept (episodes that never settle drop out).
 create or replace macro benchmark_cells(
     of_run,
-    window_kind := 'loaded',
-    dx_m := 250,
-    dt_s := 8,
+    window_kind := parameter_defaults().window_kind,
+    dx_m := parameter_defaults().dx_m,
+    dt_s := parameter_defaults().dt_s,
     from_s := null
 ) as table
 with loaded as (

@@ -1,7 +1,11 @@
 -- cell_gains: per eval episode of one run and Edie interval (dt_s), the mean spatial organisation
 -- gain (`spatial_org_gain`) over the interval's steps, from from_s on (default: the run's loading
 -- period, `config.loading_s`); the game benchmark regresses the surplus on it.
-create or replace macro cell_gains(of_run, dt_s := 8, from_s := null) as table
+create or replace macro cell_gains(
+    of_run,
+    dt_s := parameter_defaults().dt_s,
+    from_s := null
+) as table
 with gains as (
     select
         g.run,

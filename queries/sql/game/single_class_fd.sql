@@ -5,8 +5,8 @@
 -- segregation bound of the game benchmark reads them (queries/game/compare.py).
 create or replace macro single_class_fd(
     of_run,
-    dx_m := 250,
-    dt_s := 8,
+    dx_m := parameter_defaults().dx_m,
+    dt_s := parameter_defaults().dt_s,
     from_s := null
 ) as table
 with loaded as (

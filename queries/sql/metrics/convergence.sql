@@ -7,7 +7,10 @@
 -- first e from which the curve stays flat to the end (counted in episodes from the first one,
 -- warm-up included), null unless flat at the end. A flat curve shows that training stopped
 -- changing its reward, not that it learned well: judge that against `keep` (`policy_check`).
-create or replace macro convergence(window_share := 0.1, tol := 0.02) as table
+create or replace macro convergence(
+    window_share := parameter_defaults().window_share,
+    tol := parameter_defaults().tol
+) as table
 with curve as (
     select
         e.run,

@@ -7,7 +7,10 @@
 -- crosses a boundary inside a cell leaves its distance and time in the sections it was in.
 -- Only whole cells (t0_s + dt_s <= sim_s) are kept; dt_s should be a multiple of step_s.
 -- Every cell appears for every class, with zero ttd/tts (and null speed) when the class is absent.
-create or replace macro edie_cells_from_steps(dx_m := 250, dt_s := 8) as table
+create or replace macro edie_cells_from_steps(
+    dx_m := parameter_defaults().dx_m,
+    dt_s := parameter_defaults().dt_s
+) as table
 with moves as (
     select
         s.run,

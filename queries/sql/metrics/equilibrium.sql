@@ -8,10 +8,10 @@
 -- [eq_t_s, eq_t_s + window_s); window_complete says whether the episode lasts that long.
 -- (The paper writes the tolerances in m/s and m, but after standardising they are pure numbers.)
 create or replace macro equilibrium(
-    speed_tol := 0.2,
-    spacing_tol := 0.35,
-    hold_s := 20,
-    window_s := 600,
+    speed_tol := parameter_defaults().speed_tol,
+    spacing_tol := parameter_defaults().spacing_tol,
+    hold_s := parameter_defaults().hold_s,
+    window_s := parameter_defaults().window_s,
     from_s := null
 ) as table
 with met as (

@@ -6,12 +6,12 @@
 -- fleet's and the HVs' together. n_av_rows counts the fleet's AV-timesteps sampled in eval; the
 -- fleets' add up to the scenario's. Speeds [m/s] and verdicts are null where `pareto`'s are.
 create or replace macro fleet_pareto(
-    taus := [0, 0.01, 0.02, 0.03, 0.04, 0.05],
-    twin_window := 'eval',
-    speed_tol := 0.2,
-    spacing_tol := 0.35,
-    hold_s := 20,
-    window_s := 600
+    taus := parameter_defaults().taus,
+    twin_window := parameter_defaults().twin_window,
+    speed_tol := parameter_defaults().speed_tol,
+    spacing_tol := parameter_defaults().spacing_tol,
+    hold_s := parameter_defaults().hold_s,
+    window_s := parameter_defaults().window_s
 ) as table
 with windows as (
     select *

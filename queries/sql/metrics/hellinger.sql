@@ -6,7 +6,7 @@
 -- With p, q the AV and HV shares of the cells, H^2 = 1/2 sum (sqrt p - sqrt q)^2 = 1 - sum sqrt(pq),
 -- so each distance is sqrt(1 - sum sqrt(n_av * n_hv) / sqrt(N_av * N_hv)) over per-cell counts.
 -- A vehicle's cell is that of its front bumper (`step_features`); null when a class is absent.
-create or replace macro hellinger(cells := 10) as table
+create or replace macro hellinger(cells := parameter_defaults().cells) as table
 with final as (
     select
         run,

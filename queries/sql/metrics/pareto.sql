@@ -11,12 +11,12 @@
 -- verdicts are null when no episode of the scenario can be sampled; short_of lists the failing
 -- classes ('AV', 'HV', 'AV,HV'), null when the scenario is Pareto-efficient.
 create or replace macro pareto(
-    taus := [0, 0.01, 0.02, 0.03, 0.04, 0.05],
-    twin_window := 'eval',
-    speed_tol := 0.2,
-    spacing_tol := 0.35,
-    hold_s := 20,
-    window_s := 600
+    taus := parameter_defaults().taus,
+    twin_window := parameter_defaults().twin_window,
+    speed_tol := parameter_defaults().speed_tol,
+    spacing_tol := parameter_defaults().spacing_tol,
+    hold_s := parameter_defaults().hold_s,
+    window_s := parameter_defaults().window_s
 ) as table
 with windows as (
     select *

@@ -7,11 +7,11 @@
 -- stretch, defined even when the baseline never settles), or its own when twin_window = 'own'.
 -- A window is null where its episode never settles; `sampled` says whether both are not.
 create or replace macro pareto_windows(
-    twin_window := 'eval',
-    speed_tol := 0.2,
-    spacing_tol := 0.35,
-    hold_s := 20,
-    window_s := 600
+    twin_window := parameter_defaults().twin_window,
+    speed_tol := parameter_defaults().speed_tol,
+    spacing_tol := parameter_defaults().spacing_tol,
+    hold_s := parameter_defaults().hold_s,
+    window_s := parameter_defaults().window_s
 ) as table
 with settled_eval as (
     -- each phase its own reference to equilibrium, so that each computes its phase only

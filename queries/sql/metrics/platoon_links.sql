@@ -13,9 +13,9 @@
 -- other readings stay available: net_of_min_gap := false compares the bumper-to-bumper gap
 -- itself (literal reading), and adding d0_m := 2.5 makes d0 the AVs' own minGap.
 create or replace macro platoon_links(
-    h_s := 1.0,
-    d0_m := 1.0,
-    net_of_min_gap := true
+    h_s := parameter_defaults().h_s,
+    d0_m := parameter_defaults().d0_m,
+    net_of_min_gap := parameter_defaults().net_of_min_gap
 ) as table
 with final as (
     select

@@ -3,7 +3,11 @@
 -- them: the followers and the leaders of the links of `step_features` that `step_stats` counts
 -- (`platoon_links` says what "linked" and "gap" mean); the parameters are the same. An
 -- AV outside every platoon has no row.
-create or replace macro platoon_members(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
+create or replace macro platoon_members(
+    h_s := parameter_defaults().h_s,
+    d0_m := parameter_defaults().d0_m,
+    net_of_min_gap := parameter_defaults().net_of_min_gap
+) as table
 with links as (
     select
         run,

@@ -2,7 +2,11 @@
 -- those in platoons, the platoons, Pe = share of AVs in platoons, Ps = platoons per AV (one
 -- leader each) and B = Pe - Ps, from `step_stats` (whose file says how it counts the chains;
 -- `platoon_links` says what "linked" and "gap" mean); the parameters are the same.
-create or replace macro platoons(h_s := 1.0, d0_m := 1.0, net_of_min_gap := true) as table
+create or replace macro platoons(
+    h_s := parameter_defaults().h_s,
+    d0_m := parameter_defaults().d0_m,
+    net_of_min_gap := parameter_defaults().net_of_min_gap
+) as table
 with final as (
     select
         run,

@@ -12,7 +12,10 @@
 -- a self-interested policy whose lane changes pay off for the AVs that make them and cost the
 -- other AVs more. Without the comparator's twin episodes the groups are still given, with null
 -- differences. (`per_vehicle` is materialised: both sides of the pairing read it once.)
-create or replace macro policy_gain_split(against := 'keep', from_s := null) as table
+create or replace macro policy_gain_split(
+    against := parameter_defaults().against,
+    from_s := null
+) as table
 with per_vehicle as materialized (
     select
         s.run,

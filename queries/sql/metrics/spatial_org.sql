@@ -3,12 +3,12 @@
 -- AVs and HVs over lanes x cells (`hellinger`); the paper's a1 = 0.5, a2 = 1. The platoon and
 -- Hellinger parameters pass through with the same defaults; both parts come from `step_stats`.
 create or replace macro spatial_org(
-    a1 := 0.5,
-    a2 := 1.0,
-    h_s := 1.0,
-    d0_m := 1.0,
-    net_of_min_gap := true,
-    cells := 10
+    a1 := parameter_defaults().a1,
+    a2 := parameter_defaults().a2,
+    h_s := parameter_defaults().h_s,
+    d0_m := parameter_defaults().d0_m,
+    net_of_min_gap := parameter_defaults().net_of_min_gap,
+    cells := parameter_defaults().cells
 ) as table
 with final as (
     select

@@ -2,12 +2,12 @@
 -- control minus that of its no-control baseline twin (same run, scenario and seed) at the same
 -- time step, and the same difference for its parts B and H (2-D).
 create or replace macro spatial_org_gain(
-    a1 := 0.5,
-    a2 := 1.0,
-    h_s := 1.0,
-    d0_m := 1.0,
-    net_of_min_gap := true,
-    cells := 10
+    a1 := parameter_defaults().a1,
+    a2 := parameter_defaults().a2,
+    h_s := parameter_defaults().h_s,
+    d0_m := parameter_defaults().d0_m,
+    net_of_min_gap := parameter_defaults().net_of_min_gap,
+    cells := parameter_defaults().cells
 ) as table
 with metric_eval as (
     -- each phase its own reference to spatial_org, so that each computes its phase only

@@ -1,5 +1,6 @@
 -- catalog_relations: every relation of the catalog a caller may name (`queries.relations.fetch`):
--- its name, its kind ('macro', 'view' or 'table') and, for a table macro, its parameter names.
+-- its name, its kind ('macro', 'view', 'table', or 'value' for a scalar macro without
+-- parameters, `parameter_defaults`: one struct) and, for a table macro, its parameter names.
 create or replace view catalog_relations as
 with macros as (
     select
@@ -8,6 +9,18 @@ with macros as (
         parameters
     from duckdb_functions()
     where function_type = 'table_macro' and database_name = current_database()
+),
+
+values_ as (
+    select
+        function_name as name,
+        'value' as kind,
+        cast([] as varchar []) as parameters
+    from duckdb_functions()
+    where
+        function_type = 'macro'
+        and database_name = current_database()
+        and len(parameters) = 0
 ),
 
 views as (
@@ -30,6 +43,8 @@ tables as (
 
 final as (
     select * from macros
+    union all
+    select * from values_
     union all
     select * from views
     union all

@@ -6,10 +6,10 @@
 -- net_of_min_gap the gap less minGap; `platoon_links` says why): a link of the
 -- paper's platoons.
 create or replace macro step_features(
-    h_s := 1.0,
-    d0_m := 1.0,
-    net_of_min_gap := true,
-    cells := 10
+    h_s := parameter_defaults().h_s,
+    d0_m := parameter_defaults().d0_m,
+    net_of_min_gap := parameter_defaults().net_of_min_gap,
+    cells := parameter_defaults().cells
 ) as table
 with final as (
     select

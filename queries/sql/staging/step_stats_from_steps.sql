@@ -25,10 +25,10 @@
 --   plus the heads, and its platoons the heads, or one closed ring where links leave no head;
 -- - `lane_changers`: the vehicles whose lane change completed this step, in ascending order.
 create or replace macro step_stats_from_steps(
-    h_s := 1.0,
-    d0_m := 1.0,
-    net_of_min_gap := true,
-    cells := 10
+    h_s := parameter_defaults().h_s,
+    d0_m := parameter_defaults().d0_m,
+    net_of_min_gap := parameter_defaults().net_of_min_gap,
+    cells := parameter_defaults().cells
 ) as table
 with features as (
     select *

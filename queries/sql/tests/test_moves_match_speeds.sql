@@ -1,7 +1,7 @@
 -- test_moves_match_speeds: data test (must return no rows): steps where a vehicle's advance along
 -- the ring since its previous row differs from speed_mps * step_s by more than tol_m (SUMO's
 -- Euler update, which `edie_cells` relies on to cut trajectories at section boundaries).
-create or replace macro test_moves_match_speeds(tol_m := 0.01) as table
+create or replace macro test_moves_match_speeds(tol_m := parameter_defaults().tol_m) as table
 with moves as (
     select
         s.run,
