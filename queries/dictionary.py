@@ -25,7 +25,7 @@ from queries.install import MANIFEST, SQL_DIR, install, sql_files
 from queries.relations import catalog_relations
 
 # the folders of queries/sql/, in the order the dictionary lists them
-GROUPS = ("staging", "metrics", "game", "tests", "materialised")
+GROUPS = ("staging", "intermediate", "metrics", "game", "tests", "materialised")
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,8 @@ is one `.sql` file under `queries/sql/` defining that relation and nothing else:
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 
 import duckdb
@@ -30,7 +32,7 @@ BOUND = {"units": SQL_FACTORS}
 PARAMETERS = "parameter_defaults"
 
 MANIFEST = (
-    # staging: what every metric reads
+    # staging: the lake's records and the runs' profiles, renamed and typed
     "catalog_relations",
     "parameter_defaults",
     "unit_factors",
@@ -40,6 +42,8 @@ MANIFEST = (
     "vehicle_records",
     "fleets",
     "vehicle_fleets",
+    # intermediate: the shared relations the metrics aggregate
+    "twins",
     "step_features",
     "step_stats_from_steps",
     "step_stats_defaults",
@@ -92,6 +96,22 @@ MANIFEST = (
 DEFAULTS = tuple(
     n.removesuffix("_defaults") for n in MANIFEST if n.endswith("_defaults") and n != PARAMETERS
 )
+
+
+# The tables whose every row depends on its own episode (and its run's profile) only: a growing
+# catalog (`lake.growth`) appends the rows of the new episodes to them; the other tables `install`
+# creates (`config`, per run, and `units`) it replaces.
+APPENDABLE = ("episode_records", "vehicle_records", *(f"{n}_defaults" for n in DEFAULTS))
+
+
+def code_stamp(sql_dir: Path = SQL_DIR) -> str:
+    """SHA-256 of what `install` computes: the manifest, its files' text and the BOUND values (a
+    growing catalog built from another stamp is rebuilt in full)."""
+    files, digest = sql_files(sql_dir), hashlib.sha256()
+    for name in MANIFEST:
+        digest.update(f"{name}\n".encode() + files[name].read_bytes())
+    digest.update(json.dumps(BOUND, sort_keys=True).encode())
+    return digest.hexdigest()
 
 
 def sql_files(sql_dir: Path = SQL_DIR) -> dict[str, Path]:

@@ -128,13 +128,15 @@ RELATIONS_INTRO = """
 What `ringlake catalog` installs into `catalog.duckdb` beside the lake's own views, read back from
 DuckDB's catalog (`duckdb_functions()`, `duckdb_views()`, `duckdb_tables()`, `DESCRIBE`). A table
 macro is called with parentheses, its parameters by name: `select * from edie_cells(dt_s := 4)`;
-a parameter without a default is passed by position (`benchmark_cells('smoke')`). A default of
-`NULL` means the run's profile decides (the relation's file says how, e.g. `from_s` is the run's
-loading period). Each relation's file under `queries/sql/` says what its columns mean.
+a parameter without a default is passed by position (`benchmark_cells('smoke')`). Every default
+shown is a field of `parameter_defaults`, the one place it is written; a default of `NULL` means
+the run's profile decides (the relation's file says how, e.g. `from_s` is the run's loading
+period). Each relation's file under `queries/sql/` says what its columns mean.
 """
 
 GROUP_TITLES = {
-    "staging": "Staging: what the metrics read",
+    "staging": "Staging: the lake's records and the runs' profiles, renamed and typed",
+    "intermediate": "Intermediate: the shared relations the metrics aggregate",
     "metrics": "Metrics: the paper's measurements",
     "game": "Game: what the bargaining-game benchmark reads",
     "tests": "Data tests: queries that must return no rows",

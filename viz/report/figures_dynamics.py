@@ -275,9 +275,8 @@ def time_space(ctx: Context) -> Figure | Missing:
     shown = [(phase, episode)]
     if phase == "eval":  # beside its no-control twin, the baseline episode with the same seed
         twin = ctx.one(
-            "select b.episode from episodes b join episodes e using (run, scenario, seed) "
-            "where run = ? and scenario = ? and e.phase = 'eval' and b.phase = 'baseline' "
-            "and e.episode = ?",
+            "select twin_episode from twins where run = ? and scenario = ? and phase = 'eval' "
+            "and twin_phase = 'baseline' and episode = ?",
             [ctx.run, scenario, episode],
         )
         if twin is not None:

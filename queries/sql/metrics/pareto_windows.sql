@@ -1,5 +1,5 @@
 -- pareto_windows: the stretches of simulated time in which `pareto` (and `fleet_pareto`)
--- compare each eval episode with its no-control baseline twin (same run, scenario and seed):
+-- compare each eval episode with its no-control baseline twin (`twins`: same seed):
 -- two rows per eval episode that has a twin, one per phase (`episode` its own number in that
 -- phase, `eval_episode` the pair's eval episode). The eval row's window [start_s, end_s) is
 -- the eval episode's equilibrium window (`equilibrium`, cut at the episode's end); the twin's
@@ -36,20 +36,14 @@ settled_baseline as (
     where phase = 'baseline'
 ),
 
-twins as (
+baseline_twins as (
     select
-        ev.run,
-        ev.scenario,
-        ev.episode,
-        bl.episode as twin_episode
-    from episode_records as ev
-    inner join episode_records as bl
-        on
-            bl.run = ev.run
-            and bl.scenario = ev.scenario
-            and bl.seed = ev.seed
-            and bl.phase = 'baseline'
-    where ev.phase = 'eval'
+        run,
+        scenario,
+        episode,
+        twin_episode
+    from twins
+    where phase = 'eval' and twin_phase = 'baseline'
 ),
 
 pairs as (
@@ -64,7 +58,7 @@ pairs as (
             as twin_start_s,
         case when twin_window = 'own' then b.window_end_s else q.window_end_s end
             as twin_end_s
-    from twins as w
+    from baseline_twins as w
     left join settled_eval as q
         on q.run = w.run and q.scenario = w.scenario and q.episode = w.episode
     left join settled_baseline as b

@@ -8,8 +8,8 @@
 -- baseline's too). `dqn_beats_keep` / `dqn_beats_random` / `dqn_beats_seek`: the eval mean
 -- above the comparator's (`keep_diff` / `random_diff` / `seek_diff`: eval minus comparator,
 -- with `keep_diff_se` / `random_diff_se` / `seek_diff_se`
--- the standard error of the mean of the per-seed paired differences, eval episode e against
--- the comparator's episode e on the same seed); null where either phase is missing.
+-- the standard error of the mean of the per-seed paired differences, each eval episode against
+-- the comparator's episode on the same seed, `twins`); null where either phase is missing.
 -- `same_as_keep`: every eval episode has its keep twin's steps hash, so the DQN's AVs behaved
 -- exactly as under keep; `random_same_as_keep` the same for random: no lane change was ever
 -- possible.
@@ -52,7 +52,7 @@ per_phase as (
 ),
 
 paired as (
-    -- the eval episode against each comparator's episode on the same seed (same number)
+    -- the eval episode against each comparator's episode on the same seed (`twins`)
     select
         d.run,
         d.scenario,
@@ -60,35 +60,43 @@ paired as (
         list_stddev_samp(list(d.av_reward - c.av_reward order by d.episode)) / sqrt(count(*))
             as diff_se
     from per_episode as d
+    inner join twins as w
+        on
+            w.run = d.run
+            and w.phase = d.phase
+            and w.scenario = d.scenario
+            and w.episode = d.episode
+            and w.twin_phase in ('keep', 'random', 'seek')
     inner join per_episode as c
         on
-            d.run = c.run
-            and d.scenario = c.scenario
-            and d.episode = c.episode
-            and c.phase in ('keep', 'random', 'seek')
+            c.run = d.run
+            and c.phase = w.twin_phase
+            and c.scenario = d.scenario
+            and c.episode = w.twin_episode
     where d.phase = 'eval'
     group by d.run, d.scenario, c.phase
 ),
 
-twins as (
-    -- whether each comparator's episodes are keep's, hash for hash (eval: the DQN never changed
-    -- lane; random too: no lane change was ever possible)
+same_hashes as (
+    -- whether each comparator's episodes are their keep twins', hash for hash (eval: the DQN
+    -- never changed lane; random too: no lane change was ever possible)
     select
-        d.run,
-        d.scenario,
-        bool_and(d.steps_sha256 = k.steps_sha256) filter (where d.phase = 'eval') as same_as_keep,
+        w.run,
+        w.scenario,
+        bool_and(d.steps_sha256 = k.steps_sha256) filter (where w.phase = 'eval') as same_as_keep,
         bool_and(d.steps_sha256 = k.steps_sha256) filter (
-            where d.phase = 'random'
+            where w.phase = 'random'
         ) as random_same_as_keep
-    from episode_records as d
+    from twins as w
+    inner join episode_records as d using (run, phase, scenario, episode)
     inner join episode_records as k
         on
-            d.run = k.run
-            and d.scenario = k.scenario
-            and d.episode = k.episode
-            and k.phase = 'keep'
-    where d.phase in ('eval', 'random')
-    group by d.run, d.scenario
+            k.run = w.run
+            and k.phase = w.twin_phase
+            and k.scenario = w.scenario
+            and k.episode = w.twin_episode
+    where w.phase in ('eval', 'random') and w.twin_phase = 'keep'
+    group by w.run, w.scenario
 ),
 
 wide as (
@@ -139,7 +147,7 @@ final as (
         on w.run = pr.run and w.scenario = pr.scenario and pr.comparator = 'random'
     left join paired as ps
         on w.run = ps.run and w.scenario = ps.scenario and ps.comparator = 'seek'
-    left join twins as t on w.run = t.run and w.scenario = t.scenario
+    left join same_hashes as t on w.run = t.run and w.scenario = t.scenario
 )
 
 select * from final

@@ -1,7 +1,7 @@
 -- policy_gain_split: per run and scenario, where the trained DQN's gain or loss against a
 -- comparator (`against`: 'keep' by default, or 'random') comes from. Each AV of an eval
 -- episode is paired with the same vehicle (same `veh`) in the comparator's episode on the same
--- seed (same episode number; the seed draws the vehicles), and the AVs split by whether the
+-- seed (`twins`; the seed draws the vehicles), and the AVs split by whether the
 -- DQN made them change lane at t >= from_s (default: the run's `sim.loading_s`, from `config`):
 -- `moved` true for those that changed lane at least once. Per group: `vehicle_episodes` (AV x
 -- episode pairs), `avs_per_episode`, `lane_changes_per_av` (under the DQN), `speed_diff_mps`
@@ -46,13 +46,20 @@ paired as (
         d.speed_mps - c.speed_mps as speed_diff_mps,
         d.reward - c.reward as reward_diff
     from per_vehicle as d
+    left join twins as w
+        on
+            w.run = d.run
+            and w.phase = d.phase
+            and w.scenario = d.scenario
+            and w.episode = d.episode
+            and w.twin_phase = against
     left join per_vehicle as c
         on
-            d.run = c.run
-            and d.scenario = c.scenario
-            and d.episode = c.episode
-            and d.veh = c.veh
+            c.run = d.run
             and c.phase = against
+            and c.scenario = d.scenario
+            and c.episode = w.twin_episode
+            and c.veh = d.veh
     where d.phase = 'eval'
 ),
 

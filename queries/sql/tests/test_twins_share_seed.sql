@@ -1,23 +1,30 @@
--- test_twins_share_seed: data test (must return no rows): eval, keep and random episodes without a
--- baseline twin (same run, scenario and episode number) of the same seed, which `pareto` and
--- `spatial_org_gain` pair eval with (and `policy_check` compares the three on).
+-- test_twins_share_seed: data test (must return no rows): eval, keep, random and seek episodes
+-- without a baseline twin (`twins`: same run, scenario and seed) or whose twin has another episode
+-- number, which `pareto` and `spatial_org_gain` pair eval with (and `policy_check` compares the
+-- comparators on).
 create or replace macro test_twins_share_seed() as table
-with final as (
+with baseline_twins as (
     select
-        ev.run,
-        ev.phase,
-        ev.scenario,
-        ev.episode,
-        ev.seed,
-        bl.seed as baseline_seed
-    from episodes as ev
-    left join episodes as bl
-        on
-            bl.run = ev.run
-            and bl.phase = 'baseline'
-            and bl.scenario = ev.scenario
-            and bl.episode = ev.episode
-    where ev.phase in ('eval', 'keep', 'random', 'seek') and bl.seed is distinct from ev.seed
+        run,
+        phase,
+        scenario,
+        episode,
+        twin_episode
+    from twins
+    where twin_phase = 'baseline'
+),
+
+final as (
+    select
+        e.run,
+        e.phase,
+        e.scenario,
+        e.episode,
+        e.seed,
+        t.twin_episode
+    from episode_records as e
+    left join baseline_twins as t using (run, phase, scenario, episode)
+    where e.phase in ('eval', 'keep', 'random', 'seek') and t.twin_episode is distinct from e.episode
 )
 
 select * from final
