@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(PY) -m bench.lake
 	$(PY) -m ringlake collect --profile bench --lake data/bench-lake
 	$(PY) -m bench.metrics --lake data/bench-lake --record
+	$(PY) -m bench.catalog --lake data/bench-lake --record
 
 catalog: $(STAMP)
 	$(PY) -m ringlake catalog --lake $(LAKE)

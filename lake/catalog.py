@@ -77,7 +77,12 @@ def snapshot(lake: Path, as_of: int | None = None) -> tuple[int | None, list[Dat
 def view_sql(lake: Path, as_of: int | None = None) -> list[str]:
     """Statements defining the lake's views (and snapshot tables) at one version."""
     lake = Path(lake)
-    version, records = snapshot(lake, as_of)
+    return views_of(lake, *snapshot(lake, as_of))
+
+
+def views_of(lake: Path, version: int | None, records: list[DataFile]) -> list[str]:
+    """Statements defining the lake's views over the committed episodes' files `records` (all
+    of the episodes table's `version`, or some of them: `lake.growth`), and snapshot tables."""
     # the views name files relative to the lake root: the session searches from there
     statements = [f"set file_search_path = {_quote(str(lake.resolve()))}"]
     for table in TABLES:

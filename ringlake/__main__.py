@@ -19,10 +19,11 @@ import collect.__main__
 import lake.__main__
 import queries.__main__
 import viz.__main__
-from lake.catalog import LakeError, build_catalog
+from lake.catalog import LakeError
 from lake.cli import OneLineParser
+from lake.growth import grow_catalog
 from lake.schema import lake_root
-from queries.install import install
+from queries.install import APPENDABLE, code_stamp, install
 
 # command -> (the package CLI's main, the arguments put before the user's)
 PASS_THROUGH: dict[str, tuple[Callable[[list[str]], int | None], list[str]]] = {
@@ -44,12 +45,14 @@ def _lake_of(argv: list[str]) -> str | None:
     return parser.parse_known_args(argv)[0].lake
 
 
-def catalog(lake: str | None, as_of: int | None = None) -> int:
+def catalog(lake: str | None, as_of: int | None = None, full: bool = False) -> int:
     """(Re)write the lake's catalog: its own views (at table version `as_of`, default the
-    latest), then the relations of `queries`."""
+    latest), then the relations of `queries`, computing only the rows of the episodes committed
+    since the last build where it can (a changed profile or code, a retracted episode, `as_of`
+    or `full` rebuild it in full); it says which it did."""
     root = lake_root(lake)
     try:
-        path = build_catalog(root, install=install, as_of=as_of)
+        growth = grow_catalog(root, install, APPENDABLE, code_stamp(), as_of=as_of, full=full)
     except LakeError as e:
         print(f"error: {e}", file=sys.stderr)
         return USAGE_ERROR
@@ -61,7 +64,7 @@ def catalog(lake: str | None, as_of: int | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-    print(f"wrote {path}")
+    print(f"wrote {growth.path} ({growth})")
     return 0
 
 
@@ -86,8 +89,11 @@ def main(argv: list[str] | None = None) -> int:
         parser = OneLineParser(prog="ringlake catalog", description=catalog.__doc__)
         parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
         parser.add_argument("--as-of", type=int, help="pin the catalog to this table version")
+        parser.add_argument(
+            "--full", action="store_true", help="recompute every episode's rows, not only new ones"
+        )
         args = parser.parse_args(rest)
-        return catalog(args.lake, args.as_of)
+        return catalog(args.lake, args.as_of, args.full)
     run, prefix = PASS_THROUGH[command]
     return run([*prefix, *rest]) or 0
 

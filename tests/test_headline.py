@@ -17,7 +17,6 @@ from conftest import run_cli
 from test_queries_handbuilt import RUN, HandLake, _settled_episode
 
 from lake.catalog import build_catalog, connect
-from queries.__main__ import _summary_rows
 from queries.game.fit import fit_lambda
 from queries.game.headline import (
     NOT_CHECKED,
@@ -31,6 +30,7 @@ from queries.game.headline import (
 from queries.game.model import default_game
 from queries.install import install
 from queries.relations import fetch
+from queries.summary import figures
 
 GAME = default_game()
 SETTLES, NEVER = "d40_av50", "d70_av50"
@@ -215,7 +215,9 @@ def test_lambda_on_a_bound_is_flagged_and_an_interior_one_is_not(tmp_path: Path)
     hand = _lake(tmp_path / "lake")
     with hand.connect() as con:
         b = benchmark(con, RUN)
-    rows = {r[0]: r for r in _summary_rows(headline(dataclasses.replace(b, fit=fit)))}
+    rows = {
+        f.label: dataclasses.astuple(f) for f in figures(headline(dataclasses.replace(b, fit=fit)))
+    }
     assert rows["lambda* (HVs' share of the surplus), game model fit"][1] == (
         "1.0000 (on the bound: the fit did not find an interior minimum)"
     )

@@ -505,8 +505,8 @@ def test_report_of_a_failed_training_says_so_in_red_first(honest: Path, tmp_path
     assert seen["pareto"].startswith("Pareto verdict over all 2 mixed-traffic scenarios")
     assert "not established" in seen["pareto"]
     assert "d70_av50: none of its 1 eval episodes reached equilibrium" in seen["pareto"]
-    both = next(r for r in seen["tau"] if r and r[0].startswith("smallest τ with both classes"))
-    assert both[1] == "— (not established)"
+    both = next(r for r in seen["tau"] if r and r[0].startswith("smallest τ: both classes"))
+    assert both[1] == "- (not established)"
 
 
 def test_lambda_on_a_bound_is_flagged_beside_its_loss_curve(honest: Path) -> None:

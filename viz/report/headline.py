@@ -6,11 +6,12 @@ module only lays it out (a failed training in red words above everything else).
 
 from __future__ import annotations
 
+import dataclasses
 import html
 from typing import Any
 
 from queries.game.headline import POLICY_WORDS
-from queries.units import MPS_PER_MPH
+from queries.summary import FIGURE_HEADER, figures, notes_of
 from viz.report.context import Context
 from viz.report.style import WARN_COLOR, fmt, pct
 from viz.sources import Missing
@@ -18,7 +19,6 @@ from viz.sources import Missing
 FAILED_STYLE = "color: #d62728; font-weight: bold"  # a failed training, in red words
 WARN_STYLE = f"color: {WARN_COLOR}; font-weight: bold"  # a verdict not established, a λ on a bound
 
-CAVEAT = "caveat"  # a row of `_figure_rows` that is a note across the table
 REWARD_IS = (
     "mean AV reward per episode: the DQN's reward (w_speed × speed [m/s] − w_lane_change per "
     "completed change) summed over the AVs and the steps after loading"
@@ -207,144 +207,10 @@ def lambda_flag_html(h: dict[str, Any]) -> str:
     )
 
 
-def _bound_row(share: str, b: dict[str, Any]) -> tuple[str, str, str]:
-    """The segregation bound at one AV share beside the paper's gain, with the fraction of
-    that gain it allows; its words where the run cannot form it."""
-    label = (
-        f"segregation bound at {share} % AV: perfect segregation − no control, from the "
-        f"single-class rings (model of the lanes: {b.get('model_of_the_lanes')}; {b.get('is')}) "
-        "[veh/h/lane]"
-    )
-    bound = b.get("bound")
-    if bound is None:
-        return label, str(b.get("not_measured")), fmt(b.get("paper"), 3)
-    value = fmt(bound, 3)
-    if b.get("at_edge"):
-        value += f" (at the edge of the measured range: the {b['at_edge']} at their densest point)"
-    fraction = b.get("fraction_of_paper")
-    if fraction is not None:
-        value += f"; {pct(fraction)} of the paper's gain"
-    return label, value, f"{fmt(b.get('paper'), 3)} (its DRL gain)"
-
-
-def _figure_rows(h: dict[str, Any]) -> list[tuple[str, str, str]]:
-    """(figure, this run, paper) rows of the headline table; every label names its unit."""
-    lam = h.get("lambda") or {}
-    paper = h.get("paper", {})
-    pareto = h["pareto"]
-    paper_tau = paper.get("pareto_min_tau", {})
-    fitted = {sc: n for sc, n in h["cells_per_scenario"]["eval"].items() if n}
-    left = [sc for sc, n in h["cells_per_scenario"]["eval"].items() if not n]
-    rows = [
-        ("data window of every game figure", f"{h['window']}: {h['window_is']}", "equilibrium"),
-        (
-            "scenarios whose eval cells the λ fit used [Edie cells with both classes]",
-            (", ".join(f"{sc} ({n})" for sc, n in fitted.items()) or "none")
-            + (f"; none in the window from {', '.join(left)}" if left else ""),
-            "all 12",
-        ),
-        (
-            f"Pareto verdict over all {pareto['n_scenarios']} scenarios "
-            f"({pareto['n_judged']} judged)",
-            pareto["verdict"],
-            f"established at τ = {pct(paper_tau.get('both'))}",
-        ),
-    ]
-    for key, label in (("HV", "HVs"), ("AV", "AVs"), ("both", "both classes")):
-        value = pareto["min_tau"].get(key)
-        shown = pct(value) if pareto["established"] or key != "both" else "— (not established)"
-        rows.append(
-            (
-                f"smallest τ with {label} Pareto-efficient in every scenario "
-                "[% below no-control speed]",
-                shown,
-                pct(paper_tau.get(key)),
-            )
-        )
-    lam_text = (f"{lam['lam']:.4f}" if lam else "—") + (
-        f" ({lam['note']})" if lam.get("note") else ""
-    )
-    rows += [
-        ("surplus split λ* (HVs' share of the surplus) [fraction]", lam_text,
-         fmt(paper.get("lambda"), 4)),
-        (f"loss L(λ*) [{lam.get('loss_unit', '(m/s)^2')}] ({lam.get('loss_is', 'no fit')})",
-         fmt(lam.get("loss")), "—"),
-        (
-            f"MAE HV / AV / weighted of the λ fit [mph] (paper: {paper.get('mae_unit')}; its "
-            "text states no unit)",
-            " / ".join(fmt(lam.get(f"mae_{c}_mph")) for c in ("hv", "av", "weighted")),
-            " / ".join(fmt(v) for v in paper.get("mae", [])),
-        ),
-        (
-            "the same MAEs [m/s]",
-            " / ".join(fmt(lam.get(f"mae_{c}_mps")) for c in ("hv", "av", "weighted")),
-            "—",
-        ),
-        ("density pairs fitted [pairs]", fmt(lam.get("pairs")), "—"),
-    ]  # fmt: skip
-    gains = h.get("max_flow_gain_vph_lane") or {}
-    bounds = h.get("segregation_bound_vph_lane") or {}
-    for share in sorted(set(gains) | set(bounds), key=int):
-        gain = gains.get(share)
-        if gain is not None:
-            rows.append(
-                (
-                    f"max-flow gain at {share} % AV, simulated ({gain.get('sim_is')}) [veh/h/lane]",
-                    fmt(gain.get("sim_binned"), 3),
-                    fmt(gain.get("paper"), 3),
-                )
-            )
-            rows.append(
-                (
-                    f"the game model's figure at {share} % AV ({gain.get('model_is')}) "
-                    "[veh/h/lane]",
-                    fmt(gain.get("model"), 3),
-                    "— (the paper's is simulated)",
-                )
-            )
-        if share in bounds:
-            rows.append(_bound_row(share, bounds[share]))
-    keys = ("slope", "intercept", "p_value", "r", "n")
-    paper_reg = paper.get("surplus_vs_gain", {})
-    for label, reg, ref in (
-        (f"per eval {h.get('surplus_level')} (p: see the caveat below)",
-         h.get("surplus_vs_gain"), paper_reg),
-        ("per eval episode (independent runs)", h.get("surplus_vs_gain_episodes"), {}),
-    ):  # fmt: skip
-        rows.append(
-            (
-                f"the game model's surplus [%] on the spatial organisation gain ΔM "
-                f"[dimensionless], {label}: slope [% per unit ΔM] / intercept [%] / p / r / n",
-                " / ".join(fmt((reg or {}).get(k)) for k in keys),
-                " / ".join(fmt(ref.get(k)) for k in keys),
-            )
-        )
-        if reg and reg.get("caveat"):
-            rows.append((CAVEAT, f"Caveat: {reg['caveat']}.", ""))
-    for c in h.get("idm_check") or []:
-        rows.append(
-            (
-                f"the game model's nominal IDM speed u_{c['cls']}(k) against the {c['cls']}-only "
-                "rings: MAE [mph] (m/s) over cells",
-                f"{fmt(c['mae_mps'] / MPS_PER_MPH)} ({fmt(c['mae_mps'])}) over {c['cells']}",
-                "“a close match”",
-            )
-        )
-    pooled = {r["cls"]: r for r in h.get("lane_changes") or [] if r.get("scenario") == "ALL"}
-    paper_lc = paper.get("lane_changes", {})
-    for cls in ("AV", "HV"):
-        r = pooled.get(cls)
-        if r is None:
-            continue
-        rows.append(
-            (
-                f"lane changes per {cls} per episode after loading, DRL / no control "
-                "(Mann–Whitney p), all scenarios pooled",
-                f"{fmt(r['mean_eval'])} / {fmt(r['mean_baseline'])} (p = {fmt(r['p_value'], 2)})",
-                str(paper_lc.get(cls, "—")),
-            )
-        )
-    return rows
+def _figure_rows(h: dict[str, Any]) -> list[tuple[str, ...]]:
+    """The headline table's rows: the figures `python -m queries summary` shows, the same rows
+    (`queries.summary.figures`): figure, this run, paper, unit, agrees."""
+    return [dataclasses.astuple(f) for f in figures(h)]
 
 
 def headline_html(ctx: Context) -> tuple[str, str]:
@@ -355,13 +221,9 @@ def headline_html(ctx: Context) -> tuple[str, str]:
             "<h2>Headline figures</h2><p class='missing'>No headline figures: "
             f"<code>{_esc(h.relation)}</code>: {_esc(h.why)}.</p>"
         )
-    body = []
-    for a, b, c in _figure_rows(h):
-        if a == CAVEAT:  # the p-value's caveat, under its row across the table
-            body.append(f"<tr><td colspan='3' class='caveat'>{_esc(b)}</td></tr>")
-        else:
-            body.append(_row([_esc(a), _esc(b), _esc(c)]))
-    table = _table(["figure", "this run", "paper"], body, "headline")
+    body = [_row([_esc(c) for c in row]) for row in _figure_rows(h)]
+    table = _table(list(FIGURE_HEADER), body, "headline")
+    notes = "".join(f"<li>{_esc(n)}</li>" for n in notes_of(h))
     section = (
         "<h2>Headline figures</h2>"
         + pareto_html(h)
@@ -369,6 +231,8 @@ def headline_html(ctx: Context) -> tuple[str, str]:
         + "<p class='note'>As <code>python -m queries summary --window "
         + _esc(h["window"])
         + " --json</code> gives them. Figures labelled “the game model's” are the bargaining "
-        "game's; the others are measured in the simulation.</p>" + table
+        "game's; the others are measured in the simulation.</p>"
+        + table
+        + f"<ul class='note headline-notes'>{notes}</ul>"
     )
     return policy_html(h), section
