@@ -102,6 +102,9 @@ DEFAULTS = tuple(
 # catalog (`lake.growth`) appends the rows of the new episodes to them; the other tables `install`
 # creates (`config`, per run, and `units`) it replaces.
 APPENDABLE = ("episode_records", "vehicle_records", *(f"{n}_defaults" for n in DEFAULTS))
+# The other tables: of the runs' profiles or constant, replaced whole (a new table goes into one
+# of the two; tests/test_catalog_growth.py checks it).
+WHOLE = ("units", "config")
 
 
 def code_stamp(sql_dir: Path = SQL_DIR) -> str:

@@ -16,7 +16,7 @@ from bench.catalog import add_run, link_copy
 from lake.growth import grow_catalog
 from lake.layout import catalog_path, run_json_path
 from lake.writer import retract_episode
-from queries.install import APPENDABLE, code_stamp, install
+from queries.install import APPENDABLE, MANIFEST, WHOLE, code_stamp, install, sql_files
 
 
 def _grow(lake: Path, **kwargs):
@@ -28,6 +28,14 @@ def _tables(path: Path) -> dict[str, list[tuple]]:
     with duckdb.connect(str(path), read_only=True) as con:
         names = [n for (n,) in con.execute("select table_name from duckdb_tables()").fetchall()]
         return {n: con.execute(f"select * from {n} order by all").fetchall() for n in sorted(names)}
+
+
+def test_every_table_is_appended_per_episode_or_replaced_whole() -> None:
+    """A table `install` creates is either per episode (appended) or of the runs' profiles
+    (replaced whole): one of neither would hold only the new episodes' rows once grown."""
+    files = sql_files()
+    tables = [n for n in MANIFEST if "create or replace table" in files[n].read_text()]
+    assert sorted(tables) == sorted((*APPENDABLE, *WHOLE))
 
 
 @pytest.fixture
