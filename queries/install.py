@@ -15,6 +15,8 @@ is one `.sql` file under `queries/sql/` defining that relation and nothing else:
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 
 import duckdb
@@ -26,9 +28,13 @@ SQL_DIR = Path(__file__).resolve().parent / "sql"
 # the values bound into a file's `$name` parameters when it runs
 BOUND = {"units": SQL_FACTORS}
 
+# the one scalar macro that declares every parameter's default (`parameter_defaults()`: a struct)
+PARAMETERS = "parameter_defaults"
+
 MANIFEST = (
-    # staging: what every metric reads
+    # staging: the lake's records and the runs' profiles, renamed and typed
     "catalog_relations",
+    "parameter_defaults",
     "unit_factors",
     "units",
     "config",
@@ -36,6 +42,8 @@ MANIFEST = (
     "vehicle_records",
     "fleets",
     "vehicle_fleets",
+    # intermediate: the shared relations the metrics aggregate
+    "twins",
     "step_features",
     "step_stats_from_steps",
     "step_stats_defaults",
@@ -85,13 +93,34 @@ MANIFEST = (
 # pass over steps each at most: `step_stats` (every per-step value, one row per step;
 # `step_counts`, `platoon_links`, `hellinger` and `policy_check` select from it) and `edie_cells`;
 # and `lane_change_freq`, from `step_stats()` (i.e. its table at the defaults) and the vehicles.
-DEFAULTS = tuple(n.removesuffix("_defaults") for n in MANIFEST if n.endswith("_defaults"))
+DEFAULTS = tuple(
+    n.removesuffix("_defaults") for n in MANIFEST if n.endswith("_defaults") and n != PARAMETERS
+)
 
 
-def sql_files() -> dict[str, Path]:
-    """Every relation file under `queries/sql/`, by relation name (its file name)."""
+# The tables whose every row depends on its own episode (and its run's profile) only: a growing
+# catalog (`lake.growth`) appends the rows of the new episodes to them; the other tables `install`
+# creates (`config`, per run, and `units`) it replaces.
+APPENDABLE = ("episode_records", "vehicle_records", *(f"{n}_defaults" for n in DEFAULTS))
+# The other tables: of the runs' profiles or constant, replaced whole (a new table goes into one
+# of the two; tests/test_catalog_growth.py checks it).
+WHOLE = ("units", "config")
+
+
+def code_stamp(sql_dir: Path = SQL_DIR) -> str:
+    """SHA-256 of what `install` computes: the manifest, its files' text and the BOUND values (a
+    growing catalog built from another stamp is rebuilt in full)."""
+    files, digest = sql_files(sql_dir), hashlib.sha256()
+    for name in MANIFEST:
+        digest.update(f"{name}\n".encode() + files[name].read_bytes())
+    digest.update(json.dumps(BOUND, sort_keys=True).encode())
+    return digest.hexdigest()
+
+
+def sql_files(sql_dir: Path = SQL_DIR) -> dict[str, Path]:
+    """Every relation file under `sql_dir` (`queries/sql/`), by relation name (its file name)."""
     files: dict[str, Path] = {}
-    for path in sorted(SQL_DIR.glob("*/*.sql")):
+    for path in sorted(Path(sql_dir).glob("*/*.sql")):
         if path.stem in files:
             raise ValueError(f"{path}: relation {path.stem!r} is also in {files[path.stem]}")
         files[path.stem] = path
@@ -104,9 +133,10 @@ def create(con: duckdb.DuckDBPyConnection, name: str, files: dict[str, Path] | N
     con.execute((files or sql_files())[name].read_text(), BOUND.get(name))
 
 
-def install(con: duckdb.DuckDBPyConnection) -> None:
-    """Create every relation of `MANIFEST` in `con` (a catalog holding the lake's own views)."""
-    files = sql_files()
+def install(con: duckdb.DuckDBPyConnection, sql_dir: Path = SQL_DIR) -> None:
+    """Create every relation of `MANIFEST` in `con` (a catalog holding the lake's own views),
+    from the files under `sql_dir` (default `queries/sql/`; a test installs an edited copy)."""
+    files = sql_files(sql_dir)
     unlisted = sorted(set(files) - set(MANIFEST))
     if unlisted:
         raise ValueError(f"queries/sql: {', '.join(unlisted)} not in queries.install.MANIFEST")
