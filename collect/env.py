@@ -45,7 +45,7 @@ import pyarrow as pa
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from collect.mdp import observe, random_valid, reward_parts
+from collect.mdp import fastest_mps, observation_bounds, observe, random_valid, reward_parts
 from collect.network import network_xml
 from collect.profile import Profile, check_name, load_profile, parse_scenario, vehicle_counts
 from collect.scenario import AV
@@ -53,11 +53,14 @@ from collect.seeds import eval_seed, train_seed
 from collect.sim import ACTION_KEEP, N_ACTIONS, NO_ACTION, RingSim, StepState
 from collect.steps import StepRows, vehicles_table
 from lake import read
-from lake.schema import NETWORK_FILE, PHASES
+from lake.schema import COMPARATOR_PHASES, NETWORK_FILE, PHASES
 from lake.writer import EpisodeWriter, is_committed, write_run
 
 STATE_FEATURES = 4  # per vehicle in `state()`: position, lane, speed, class
 ENV_PHASES = ("train", "eval")  # the phases an environment that records itself records as
+# The reward an agent receives: float32, the very value the lake's `reward` column holds on the
+# row of the state it arrives at and the built-in replay buffer stores (docs/agents.md)
+REWARD_DTYPE = np.float32
 POLICY_KEY = "policy"  # the run profile snapshot's key naming the policy that drove the AVs
 PROGRESS_EVERY_S = 50.0  # simulated seconds between progress reports
 
@@ -131,6 +134,7 @@ class RingEnv(ParallelEnv):
         run: str | None = None,
         policy: str | None = None,
         baselines: bool = True,
+        comparators: bool = True,
         progress: Progress | None = None,
     ) -> None:
         self.profile = profile = load_profile(profile) if isinstance(profile, str) else profile
@@ -147,12 +151,17 @@ class RingEnv(ParallelEnv):
         self.agents: list[str] = []
         self.render_mode = None
         state_shape = (profile.control.state_size,)
-        self._observation_space = spaces.Box(-np.inf, np.inf, state_shape, np.float32)
+        low, high = observation_bounds(profile.control, profile.ring, profile.vehicles)
+        self._observation_space = spaces.Box(low, high, state_shape, np.float32)
         self._action_space = spaces.Discrete(N_ACTIONS)
-        self.state_space = spaces.Box(-1.0, np.inf, (STATE_FEATURES * n,), np.float32)
+        top = max(
+            1.0, fastest_mps(profile.ring, profile.vehicles) / profile.control.speed_scale_mps
+        )
+        self.state_space = spaces.Box(-1.0, top, (STATE_FEATURES * n,), np.float32)
         self.sim = RingSim(profile, scenario, profile.episode_s(phase), controlled=controlled)
         self.episode = -1  # the current episode's number (its lake episode when recording)
         self.episode_seed: int | None = None  # the current episode's seed
+        self._seeds: int | None = None  # the last seed given to reset, counted on by those after
         self.finished: Finished | None = None  # the last episode, once truncated
         self.total_reward = 0.0  # the AVs' rewards summed over the episode's control steps
         self._obs: Observation | None = None
@@ -161,6 +170,9 @@ class RingEnv(ParallelEnv):
         self._writer: EpisodeWriter | None = None  # the environment's own, when recording
         self._wall0 = 0.0
         self.lake, self.run, self.policy, self.baselines = None, run, policy, baselines
+        # the comparator twins an evaluation episode gets (the profile's comparator phases)
+        listed = tuple(p for p in profile.phases if p in COMPARATOR_PHASES)
+        self.comparators = listed if comparators else ()
         if lake is not None:
             if phase not in ENV_PHASES:
                 raise ValueError(f"phase {phase!r}: recording is for {', '.join(ENV_PHASES)}")
@@ -208,10 +220,16 @@ class RingEnv(ParallelEnv):
         lake; else nowhere)."""
         self._abort()
         self.episode = self._next_episode() if episode is None else episode
-        self.episode_seed = self._default_seed(self.episode) if seed is None else int(seed)
+        if seed is not None:  # a given seed starts a sequence: the next unseeded reset, seed + 1
+            self._seeds = int(seed)
+        elif self._seeds is not None:
+            self._seeds += 1
+        self.episode_seed = self._default_seed(self.episode) if self._seeds is None else self._seeds
         if write is None and self.lake is not None:
             if self.phase == "eval" and self.baselines:
                 self._record_baseline_twin()  # before this episode's SUMO starts: one per process
+            if self.phase == "eval":
+                self._record_comparator_twins()
             level = self.profile.lake.compression_level
             self._writer = EpisodeWriter(self.lake, self.run, self.phase, self.scenario,
                                          self.episode, level)  # fmt: skip
@@ -358,6 +376,33 @@ class RingEnv(ParallelEnv):
             twin.reset_arrays(seed, episode=e, write=writer.write_steps)
             writer.commit(twin.finished.vehicles, twin.finished.record)
 
+    def _record_comparator_twins(self) -> None:
+        """The comparator episodes (`keep`, `random`, `seek`, those the profile lists) of the same
+        number and seed, played by the built-in loop as `collect run` plays them, so that
+        `policy_check` judges the environment's policy as it judges the built-in DQN."""
+        if not self.comparators:
+            return
+        from collect.train import phase_policies, run_loop  # torch only where it is needed
+        from collect.vector import open_envs
+
+        lake, run, scenario, e, seed = (
+            self.lake, self.run, self.scenario, self.episode, self.episode_seed
+        )  # fmt: skip
+        for phase in self.comparators:
+            committed = read.record(lake, run, phase, scenario, e)
+            if committed is not None:
+                if committed["seed"] != seed:
+                    raise ValueError(
+                        f"eval {scenario} episode {e}: seed {seed} differs from its committed "
+                        f"{phase} twin's {committed['seed']}; reset with that seed or use "
+                        "another run"
+                    )
+                continue
+            policies, extras = phase_policies(self.profile, lake, run, phase, scenario)
+            with open_envs(self.profile, scenario, phase, lake, run) as envs:
+                run_loop(envs, [seed], [e], [policies])
+                envs.finish([extras])
+
     # -- the PettingZoo API
     def reset(
         self, seed: int | None = None, options: dict | None = None
@@ -387,7 +432,9 @@ class RingEnv(ParallelEnv):
     def _dicts(self, obs: Observation) -> tuple[dict, dict, dict, dict, dict]:
         agents = self.possible_agents
         observations = {a: obs.states[k] for k, a in enumerate(agents)}
-        rewards = {a: float(obs.reward[k]) for k, a in enumerate(agents)}
+        rewards = {
+            a: float(r) for a, r in zip(agents, obs.reward.astype(REWARD_DTYPE), strict=True)
+        }
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, obs.truncated)
         infos = {a: agent_info(obs, k) for k, a in enumerate(agents)}
@@ -464,7 +511,8 @@ class RingGymEnv(gymnasium.Env):
         chosen[self.agent] = int(action)
         self._obs = obs = self.ring.step_arrays(chosen)
         k = self.agent
-        return obs.states[k], float(obs.reward[k]), False, obs.truncated, agent_info(obs, k)
+        r = float(REWARD_DTYPE(obs.reward[k]))
+        return obs.states[k], r, False, obs.truncated, agent_info(obs, k)
 
     def action_masks(self) -> np.ndarray:
         return self._obs.mask[self.agent]

@@ -10,12 +10,50 @@ import math
 
 import numpy as np
 
-from collect.profile import Control
+from collect.profile import Control, Ring, Vehicles
 from collect.scenario import AV
 from collect.sim import ACTION_KEEP, ACTION_LEFT, ACTION_RIGHT, StepState
 
 OWN_FEATURES = 4  # x, y, u, l of the AV itself
 NEIGHBOUR_FEATURES = 5  # x, y, u, l, c of each vehicle within the sensing radius
+
+
+LANE_WIDTH_M = 3.2  # SUMO's default lane width: the ring's network sets none
+
+
+def fastest_mps(ring: Ring, vehicles: Vehicles) -> float:
+    """The highest speed a vehicle reaches: the largest drawn maximum, capped by the limit."""
+    return min(
+        ring.speed_limit_mps, max(vehicles.av_max_speed_mps[1], vehicles.hv_max_speed_mps[1])
+    )
+
+
+def observation_bounds(
+    cfg: Control, ring: Ring, vehicles: Vehicles
+) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds (low, high), float32 [state_size], of every feature of `build_states` in the
+    profile's encoding, from the ring's geometry and the vehicles' speeds: positions within
+    the outermost lane's circle (the ring's radius plus every lane's width, and 1 m), speeds
+    from 0 to the fastest vehicle's maximum (capped by the speed limit), lanes 0 .. lanes - 1,
+    distances along the ring within half its length; padding (zeros) lies within them, and the
+    columns past the last slot (always 0) get [-1, 1]."""
+    radius = ring.length_m / (2 * math.pi)
+    reach = radius + ring.lanes * LANE_WIDTH_M + 1.0
+    top = max(ring.lanes - 1, 1)
+    fastest = fastest_mps(ring, vehicles)
+    if cfg.state_encoding == "absolute":
+        own = [(-reach, reach), (-reach, reach), (0.0, fastest), (0.0, ring.lanes - 1)]
+        neighbour = [*own, (0.0, 1.0)]
+    else:  # "relative" and "lanes": the same features, in other slots
+        u = fastest / cfg.speed_scale_mps
+        own = [(-reach / radius, reach / radius)] * 2 + [(0.0, u), (0.0, 1.0)]
+        ahead = ring.length_m / 2 / cfg.sensing_radius_m
+        lanes_away = (ring.lanes - 1) / top
+        neighbour = [(-ahead, ahead), (-lanes_away, lanes_away), (0.0, u), (0.0, 1.0), (-1.0, 1.0)]
+    slots = neighbour_slots(cfg.state_size)
+    pad = cfg.state_size - OWN_FEATURES - slots * NEIGHBOUR_FEATURES
+    bounds = np.array(own + neighbour * slots + [(-1.0, 1.0)] * pad, dtype=np.float64)
+    return bounds[:, 0].astype(np.float32), bounds[:, 1].astype(np.float32)
 
 
 def neighbour_slots(state_size: int) -> int:

@@ -1,5 +1,5 @@
-"""python -m lake check [--hashes] | catalog [--as-of VERSION] | sql "SELECT ..." | shell
-[--lake PATH]"""
+"""python -m lake check [--hashes] | catalog [--as-of VERSION] | sql "SELECT ..."
+[--format table|csv|json|parquet] [--output FILE] | shell  [--lake PATH]"""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from lake.catalog import (
 )
 from lake.check import check_lake
 from lake.cli import OneLineParser
+from lake.export import FORMATS, ExportError, check_output, emit
 from lake.layout import lake_root
 
 SHELL_HELP = """\
@@ -27,6 +28,14 @@ SHELL_HELP = """\
 .help            this help
 Ctrl-D or .quit  leave
 SQL statements end with ';' (read only: SELECT, EXPLAIN, DESCRIBE, SHOW, SUMMARIZE)"""
+
+
+SQL_HELP = """\
+Run one read-only query (SELECT, EXPLAIN, DESCRIBE, SHOW, SUMMARIZE) on the lake's catalog
+and print its answer: a box table (default, at most --max-rows rows), or every row as CSV
+(RFC 4180: quoted only where needed, CRLF line ends), JSON (an array of row objects) or
+Parquet (into --output) for other tools. With --output the file is written whole or not at
+all; a bad option or a failing query writes nothing and exits 2."""
 
 
 def _whole(noun: str, minimum: int, below: str) -> Callable[[str], int]:
@@ -133,14 +142,35 @@ def main(argv: list[str] | None = None) -> int:
     catalog.add_argument(
         "--as-of", type=_version, help="pin the catalog to this version of the episodes table"
     )
-    sql = sub.add_parser("sql", parents=[lake_option], help="run one read-only query")
-    sql.add_argument("query")
-    sql.add_argument("--max-rows", type=_positive, default=40, help="rows shown (at least 1)")
+    sql = sub.add_parser(
+        "sql",
+        parents=[lake_option],
+        help="run one read-only query",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=SQL_HELP,
+        epilog='example: ringlake sql --format csv --output pareto.csv "select * from pareto()"',
+    )
+    sql.add_argument("query", help="one SQL statement")
+    sql.add_argument(
+        "--max-rows", type=_positive, default=40, help="rows shown in a table (default 40)"
+    )
+    sql.add_argument(
+        "--format", choices=FORMATS, default="table",
+        help="table (default), csv, json, or parquet (needs --output); csv, json and parquet "
+        "hold every row",
+    )  # fmt: skip
+    sql.add_argument("--output", help="write into this file (whole, or not at all) not stdout")
     sub.add_parser("shell", parents=[lake_option], help="an interactive read-only SQL prompt")
     args = parser.parse_args(argv)
     lake = lake_root(getattr(args, "lake", None))
     if lake.exists() and not lake.is_dir():
         return _error(f"--lake {lake}: a file, not a lake folder")
+    output = None
+    if args.command == "sql":
+        try:  # before the query: bad output options write nothing
+            output = check_output(args.format, args.output)
+        except ExportError as e:
+            return _error(str(e))
 
     if args.command == "check":
         report = check_lake(lake, hashes=args.hashes)
@@ -172,7 +202,14 @@ def main(argv: list[str] | None = None) -> int:
     with con:
         if args.command == "sql":
             try:
-                _print_relation(con, args.query, args.max_rows)
+                if args.format == "table" and output is None:
+                    _print_relation(con, args.query, args.max_rows)
+                else:
+                    check_read_only(con, args.query)
+                    relation = con.sql(args.query)
+                    if relation is None:
+                        return _error("the statement returns no rows to export")
+                    emit(relation.to_arrow_table(), args.format, output, args.max_rows)
             except (duckdb.Error, RefusedStatement) as e:
                 return _error(_first_line(e))
             return 0

@@ -66,6 +66,7 @@ MANIFEST = (
     "policy_check",
     "policy_gain_split",
     "convergence",
+    "run_compare",
     # game: what the bargaining-game benchmark reads
     "benchmark_cells",
     "single_class_fd",

@@ -1,10 +1,11 @@
-"""ringlake collect | catalog | audit | sql | shell | check | summary | report | replay  [...]
+"""ringlake collect | catalog | audit | sql | shell | check | summary | compare | report | replay
+[...]  (`ringlake COMMAND --help` says what each does, its defaults and an example)
 
 `collect` runs `python -m collect run` with the same arguments, then builds the lake's catalog
 with the relations of `queries`; `catalog` builds it alone. The other commands pass their
 arguments to the package that owns them: `audit` (the physics audit, `collect.audit`) to
-`collect`, `sql`, `shell`, `check` to `lake`, `summary` to `queries`, `report`, `replay` to
-`viz`.
+`collect`, `sql`, `shell`, `check` to `lake`, `summary` and `compare` (one policy against
+others on shared seeds, `queries.run_compare`) to `queries`, `report`, `replay` to `viz`.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import duckdb
 import collect.__main__
 import lake.__main__
 import queries.__main__
+import queries.run_compare
 import viz.__main__
 from lake.catalog import LakeError, build_catalog
 from lake.cli import OneLineParser
@@ -31,6 +33,7 @@ PASS_THROUGH: dict[str, tuple[Callable[[list[str]], int | None], list[str]]] = {
     "shell": (lake.__main__.main, ["shell"]),
     "check": (lake.__main__.main, ["check"]),
     "summary": (queries.__main__.main, ["summary"]),
+    "compare": (queries.run_compare.main, []),
     "report": (viz.__main__.main, ["report"]),
     "replay": (viz.__main__.main, ["replay"]),
 }

@@ -76,8 +76,8 @@ def test_reset_runs_the_loading_period_and_observes_like_the_builtin_agents() ->
     expected = reward(state.speed_mps[sim.agents], state.lane_change[sim.agents], cfg)
     for k, a in enumerate(env.possible_agents):
         parts = infos[a]["reward_parts"]
-        assert rewards[a] == pytest.approx(expected[k], abs=1e-12)
-        assert parts["speed"] + parts["lane_change"] == pytest.approx(rewards[a], abs=1e-12)
+        assert rewards[a] == float(np.float32(expected[k]))  # float32, as the lake holds it
+        assert float(np.float32(parts["speed"] + parts["lane_change"])) == rewards[a]
         assert not terms[a] and not truncs[a]
     steps = 1
     while env.agents:
