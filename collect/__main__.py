@@ -1,5 +1,6 @@
 """python -m collect run --profile demo|smoke|paper|idm|bench|FILE.toml [--lake] [--run]
-[--scenarios] [--phases] [--workers N] [--executor pool|ray [--address auto|HOST:PORT]];
+[--scenarios] [--phases] [--workers N] [--executor pool|ray [--address auto|HOST:PORT]]
+[--set SECTION.KEY=VALUE ...];
 python -m collect verify --run R --phase P --scenario S --episode E;
 python -m collect audit [--profile] [--scenarios] [--episodes] [--sim-s] [--settings] [--cuts]
 [--out FILE] (also `ringlake audit`)"""
@@ -16,12 +17,13 @@ from collect.executors import EXECUTORS, ExecutorError, make_executor
 from collect.network import network_xml
 from collect.profile import (
     PROFILE_DIR,
+    SETTINGS_KEY,
     ProfileError,
     check_name,
     load_profile,
     parse_scenario,
 )
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, usage
 from lake.lock import RunLock, RunLocked
 from lake.schema import NETWORK_FILE, PHASES, lake_root
 from lake.writer import prepare_run, run_bytes, write_run
@@ -46,7 +48,7 @@ def _usage_error(message: str) -> int:
 
 def run_command(args: argparse.Namespace) -> int:
     try:
-        profile = load_profile(args.profile)
+        profile = load_profile(args.profile, args.settings)
         scenarios = _csv(args.scenarios, "--scenarios") or profile.scenarios
         for s in scenarios:
             parse_scenario(s)
@@ -77,15 +79,21 @@ def run_command(args: argparse.Namespace) -> int:
     except OSError as e:
         return _usage_error(f"--lake {lake}: cannot write there ({e.strerror or e})")
     try:
-        return _collect(profile, selected, scenarios, phases, run, lake, executor, args.workers)
+        return _collect(
+            profile, selected, scenarios, phases, run, lake, executor, args.workers, args.settings
+        )
     finally:
         lock.release()
 
 
-def _collect(profile, selected, scenarios, phases, run: str, lake: Path, executor, workers) -> int:
+def _collect(
+    profile, selected, scenarios, phases, run: str, lake: Path, executor, workers, settings=()
+) -> int:
     try:  # the run keeps the profile as loaded: --scenarios and --phases select parts of it
         network = network_xml(profile.ring).encode()
-        write_run(lake, run, profile.to_dict(), files={NETWORK_FILE: network})
+        # the resolved profile (--set applied) and, where given, the settings themselves
+        snapshot = profile.to_dict() | ({SETTINGS_KEY: list(settings)} if settings else {})
+        write_run(lake, run, snapshot, files={NETWORK_FILE: network})
         cleanup = prepare_run(lake, run)
     except ValueError as e:
         return _usage_error(str(e))
@@ -133,7 +141,22 @@ def _collect(profile, selected, scenarios, phases, run: str, lake: Path, executo
 def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m collect", description="ringlake collection")
     sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run a profile's simulations into the lake")
+    run = sub.add_parser(
+        "run",
+        help="run a profile's simulations into the lake",
+        **usage(
+            """\
+Run a profile's episodes (baseline, training, evaluation, comparators) into the lake, one
+job per episode (per scenario's training) on --workers processes; committed episodes are
+skipped, so the same command resumes an interrupted run. `ringlake collect` is this, then
+the catalog. --set changes one profile key for this run without a TOML file; it is checked
+like the profile's own keys and recorded in the run's run.json with the resolved profile.""",
+            "ringlake collect --profile smoke --lake /tmp/lake",
+            "ringlake collect --profile repro --scenarios d40_av50 --phases baseline,eval",
+            "ringlake collect --profile smoke --set sim.sim_s=300 --set control.w_lane_change=4 "
+            "--run smoke_w4",
+        ),
+    )
     profiles = ", ".join(sorted(p.stem for p in PROFILE_DIR.glob("*.toml")))
     run.add_argument("--profile", default="demo", help=f"{profiles} or a TOML file (default demo)")
     run.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
@@ -143,13 +166,39 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--workers", type=int, help="parallel processes (default: number of cores)")
     run.add_argument("--executor", choices=EXECUTORS, default="pool", help="default: pool")
     run.add_argument("--address", help="with --executor ray: auto or HOST:PORT of a Ray cluster")
-    verify = sub.add_parser("verify", help="re-simulate one committed episode, compare hashes")
+    run.add_argument(
+        "--set", action="append", default=[], metavar="SECTION.KEY=VALUE", dest="settings",
+        help="a profile key's value for this run, repeatable (a TOML value; a bare word is a "
+        "string), e.g. --set dqn.gamma=0.95 --set control.state_encoding=lanes",
+    )  # fmt: skip
+    verify = sub.add_parser(
+        "verify",
+        help="re-simulate one committed episode, compare hashes",
+        **usage(
+            """\
+Re-simulate one committed episode from what the lake holds (the run's profile, the
+episode's seed, its recorded actions or checkpoints) and compare its steps hash with the
+record's: exit 0 if they match, 1 if not, 2 on bad input.""",
+            "python -m collect verify --lake /tmp/lake --run smoke --phase eval "
+            "--scenario d25_av50 --episode 0",
+        ),
+    )
     verify.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
     verify.add_argument("--run", required=True)
     verify.add_argument("--phase", required=True, choices=PHASES)
     verify.add_argument("--scenario", required=True)
     verify.add_argument("--episode", required=True, type=int)
-    audit = sub.add_parser("audit", help="the physics audit: lane changes without learning")
+    audit = sub.add_parser(
+        "audit",
+        help="the physics audit: lane changes without learning",
+        **usage(
+            """\
+The physics audit (docs/physics-audit.md): baseline lane changes by class and ring cut, and
+a lane seeker's requests under each request setting, booked with SUMO's verdict and their
+outcome; one markdown table on stdout (and in --out). Nothing is written into a lake.""",
+            "ringlake audit --profile repro --scenarios d40_av75 --episodes 1 --sim-s 400",
+        ),
+    )
     audit.add_argument("--profile", default="repro", help=f"{profiles} or a TOML file")
     audit.add_argument("--scenarios", help="comma-separated (default: the profile's)")
     audit.add_argument("--episodes", type=int, default=2, help="per scenario (default 2)")

@@ -443,8 +443,45 @@ def _check_profile(p: Profile) -> None:
             )
 
 
-def load_profile(spec: str | Path) -> Profile:
-    """Load a profile by name (`smoke`, `demo`, `paper`) or from a TOML file path."""
+SETTINGS_KEY = "settings"  # a run snapshot's list of the `--set` settings it was collected with
+
+
+def _setting(text: str) -> tuple[list[str], Any]:
+    """(key path, value) of one `section.key=value` (or `key=value`) setting; the value is read
+    as a TOML value (`200`, `0.5`, `true`, `[1, 2]`, `"x"`), a bare word as a string."""
+    key, sep, raw = text.partition("=")
+    path = key.strip().split(".")
+    if not sep or not all(path) or len(path) > 2 or not raw.strip():
+        raise ProfileError(
+            f"--set {text!r}: must be section.key=value (or key=value), e.g. sim.sim_s=300"
+        )
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()  # a bare word: `control.state_encoding=lanes`
+    return path, value
+
+
+def apply_settings(data: dict[str, Any], settings: tuple[str, ...] | list[str]) -> dict[str, Any]:
+    """The profile's TOML data with each `--set` setting put in (a copy; checked on building)."""
+    data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for text in settings:
+        path, value = _setting(text)
+        if path[0] == "fleets":
+            raise ProfileError(f"--set {text!r}: fleets are [[fleets]] tables; set them in a TOML")
+        if len(path) == 1:
+            data[path[0]] = value
+            continue
+        section = data.setdefault(path[0], {})
+        if not isinstance(section, dict):
+            raise ProfileError(f"--set {text!r}: {path[0]} is not a section ([{path[0]}])")
+        section[path[1]] = value
+    return data
+
+
+def load_profile(spec: str | Path, settings: tuple[str, ...] | list[str] = ()) -> Profile:
+    """Load a profile by name (`smoke`, `demo`, `paper`) or from a TOML file path, with the
+    `--set` `settings` (`section.key=value`) applied over its keys and checked like them."""
     path = Path(spec)
     if path.suffix != ".toml":
         path = PROFILE_DIR / f"{spec}.toml"
@@ -464,12 +501,25 @@ def load_profile(spec: str | Path) -> Profile:
         _check_profile(profile)
     except ProfileError as e:
         raise ProfileError(f"profile {path.name}: {e}") from None
+    if not settings:
+        return profile
+    try:
+        profile = _build(Profile, apply_settings(data, settings))
+        _check_profile(profile)
+    except ProfileError as e:
+        message = str(e)
+        if message.startswith("--set"):
+            raise
+        named = [t for t in settings if message.startswith(t.partition("=")[0].strip())]
+        raise ProfileError(f"--set {', '.join(named or settings)}: {message}") from None
     return profile
 
 
 def profile_from_dict(data: dict[str, Any]) -> Profile:
     """A profile from its snapshot (`Profile.to_dict()`, as a run's run.json keeps it; the
-    `policy` an environment run names beside it is not a profile setting)."""
-    profile = _build(Profile, {k: v for k, v in data.items() if k != "policy"})
+    `policy` an environment run names beside it and the `settings` of `--set`, whose values
+    the snapshot already holds, are not profile settings)."""
+    keys = (SETTINGS_KEY, "policy")  # beside the profile in a snapshot, not settings of it
+    profile = _build(Profile, {k: v for k, v in data.items() if k not in keys})
     _check_profile(profile)
     return profile

@@ -18,7 +18,7 @@ from lake.catalog import (
     connect,
 )
 from lake.check import check_lake
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, usage
 from lake.export import FORMATS, ExportError, check_output, emit
 from lake.layout import lake_root
 
@@ -136,9 +136,31 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser = OneLineParser(prog="python -m lake", description=__doc__, parents=[lake_option])
     sub = parser.add_subparsers(dest="command", required=True)
-    check = sub.add_parser("check", parents=[lake_option], help="verify the logs and files")
+    check = sub.add_parser(
+        "check",
+        parents=[lake_option],
+        help="verify the logs and files",
+        **usage(
+            """\
+Verify the lake: every Delta log readable, every file it names present with its size,
+SHA-256, footer, schema and rows; --hashes also reads every page and recomputes each
+episode's steps_sha256. Lists every damaged file; exit 0 if none, 1 otherwise.""",
+            "ringlake check --lake data/lake --hashes",
+        ),
+    )
     check.add_argument("--hashes", action="store_true", help="also read every page and hash")
-    catalog = sub.add_parser("catalog", parents=[lake_option], help="(re)write catalog.duckdb")
+    catalog = sub.add_parser(
+        "catalog",
+        parents=[lake_option],
+        help="(re)write catalog.duckdb",
+        **usage(
+            """\
+(Re)write <lake>/catalog.duckdb with the lake's own views only (the committed episodes'
+files, by name), at the latest version or at --as-of; `ringlake catalog` adds the
+relations of queries.""",
+            "python -m lake catalog --lake data/lake --as-of 12",
+        ),
+    )
     catalog.add_argument(
         "--as-of", type=_version, help="pin the catalog to this version of the episodes table"
     )
@@ -146,9 +168,11 @@ def main(argv: list[str] | None = None) -> int:
         "sql",
         parents=[lake_option],
         help="run one read-only query",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description=SQL_HELP,
-        epilog='example: ringlake sql --format csv --output pareto.csv "select * from pareto()"',
+        **usage(
+            SQL_HELP,
+            'ringlake sql "select scenario, avg(speed_mps) from steps group by all"',
+            'ringlake sql --format csv --output pareto.csv "select * from pareto()"',
+        ),
     )
     sql.add_argument("query", help="one SQL statement")
     sql.add_argument(
@@ -160,7 +184,16 @@ def main(argv: list[str] | None = None) -> int:
         "hold every row",
     )  # fmt: skip
     sql.add_argument("--output", help="write into this file (whole, or not at all) not stdout")
-    sub.add_parser("shell", parents=[lake_option], help="an interactive read-only SQL prompt")
+    sub.add_parser(
+        "shell",
+        parents=[lake_option],
+        help="an interactive read-only SQL prompt",
+        **usage(
+            "An interactive read-only SQL prompt on the catalog; statements end with ';',\n"
+            ".tables, .schema NAME, .help, Ctrl-D quits.",
+            "ringlake shell --lake data/lake",
+        ),
+    )
     args = parser.parse_args(argv)
     lake = lake_root(getattr(args, "lake", None))
     if lake.exists() and not lake.is_dir():

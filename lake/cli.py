@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 USAGE_ERROR = 2
 
@@ -56,3 +56,13 @@ class OneLineParser(argparse.ArgumentParser):
             if isinstance(sub, OneLineParser):
                 return sub._chosen(parsed)
         return self
+
+
+def usage(description: str, *examples: str) -> dict[str, Any]:
+    """The keyword arguments of a (sub)command's parser that make its `--help` say what it does
+    (`description`, kept as written) and show `examples` after the options."""
+    return {
+        "description": description,
+        "epilog": "examples:\n" + "\n".join(f"  {e}" for e in examples),
+        "formatter_class": argparse.RawDescriptionHelpFormatter,
+    }

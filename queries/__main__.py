@@ -9,7 +9,7 @@ import shlex
 import sys
 from typing import Any
 
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, usage
 from queries import paper
 from queries.game.model import V0_TREATMENTS, default_game
 from queries.relations import fetch
@@ -514,7 +514,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m queries", description="ringlake queries")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    summary = sub.add_parser("summary", help="the game benchmark's headline figures for a run")
+    summary = sub.add_parser(
+        "summary",
+        help="the game benchmark's headline figures for a run",
+        **usage(
+            """\
+The paper's headline figures for a run, beside the paper's: the bargaining game's fit
+(lambda, MAE), the DQN against keep, random and seek (`policy_check`), Pareto verdicts;
+a table, or --json / --markdown.""",
+            "ringlake summary --lake data/lake --run repro",
+            "ringlake summary --run repro --json",
+        ),
+    )
     summary.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
     summary.add_argument("--run", help="run name (default: the lake's only run)")
     summary.add_argument(
@@ -524,7 +535,9 @@ def main(argv: list[str] | None = None) -> int:
         help="Edie cells in each episode's 600 s equilibrium window (default, as the paper) or "
         "every cell after the loading period",
     )
-    summary.add_argument("--v0", choices=V0_TREATMENTS, default="mean", help="v0 spread treatment")
+    summary.add_argument(
+        "--v0", choices=V0_TREATMENTS, default="mean", help="v0 spread treatment (default mean)"
+    )
     summary.add_argument(
         "--surplus-level",
         choices=("cell", "step"),
@@ -539,13 +552,23 @@ def main(argv: list[str] | None = None) -> int:
     form.add_argument("--markdown", action="store_true", help="markdown tables, ringlake vs paper")
     summary.set_defaults(func=summary_command)
 
-    game = sub.add_parser("game", help="solve the bargaining game at one density pair")
+    game = sub.add_parser(
+        "game",
+        help="solve the bargaining game at one density pair",
+        **usage(
+            "Solve the bargaining game at one (HV, AV) density pair: each class's speed and\n"
+            "the surplus split, from the model alone (no lake).",
+            "python -m queries game --rho-hv 20 --rho-av 20",
+        ),
+    )
     game.add_argument("--rho-hv", type=float, required=True, help="HV density [veh/mile/lane]")
     game.add_argument("--rho-av", type=float, required=True, help="AV density [veh/mile/lane]")
     game.add_argument(
         "--lam", type=float, default=paper.LAMBDA, help=f"surplus split (default {paper.LAMBDA})"
     )
-    game.add_argument("--v0", choices=V0_TREATMENTS, default="mean", help="v0 spread treatment")
+    game.add_argument(
+        "--v0", choices=V0_TREATMENTS, default="mean", help="v0 spread treatment (default mean)"
+    )
     game.add_argument("--json", action="store_true", help="one JSON object instead of a table")
     game.set_defaults(func=game_command)
 

@@ -22,7 +22,7 @@ import queries.__main__
 import queries.run_compare
 import viz.__main__
 from lake.catalog import LakeError, build_catalog
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, usage
 from lake.schema import lake_root
 from queries.install import install
 
@@ -86,9 +86,19 @@ def main(argv: list[str] | None = None) -> int:
             return code
         return catalog(_lake_of(rest)) or code
     if command == "catalog":
-        parser = OneLineParser(prog="ringlake catalog", description=catalog.__doc__)
+        parser = OneLineParser(
+            prog="ringlake catalog",
+            **usage(
+                "(Re)write <lake>/catalog.duckdb: the lake's own views (at the latest version, or\n"
+                "--as-of), then the relations of queries. `ringlake collect` does it at its end.",
+                "ringlake catalog --lake data/lake",
+                "ringlake catalog --lake data/lake --as-of 40",
+            ),
+        )
         parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
-        parser.add_argument("--as-of", type=int, help="pin the catalog to this table version")
+        parser.add_argument(
+            "--as-of", type=int, help="pin the catalog to this table version (default: latest)"
+        )
         args = parser.parse_args(rest)
         return catalog(args.lake, args.as_of)
     run, prefix = PASS_THROUGH[command]

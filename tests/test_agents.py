@@ -277,3 +277,42 @@ def test_sql_exports_csv_json_and_parquet(
         assert code == 2 and out == "" and says in err, (args, err)
         assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "bad.csv").exists()
+
+
+def test_collect_set_is_checked_like_the_profile_and_recorded(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    lake = tmp_path / "lake"
+    for setting, says in (
+        ("sim.sim_s=abc", "--set sim.sim_s=abc: sim.sim_s = 'abc': must be a number"),
+        ("sim.nope=1", "--set sim.nope=1: sim.nope: unknown key; allowed:"),
+        ("sim_s", "must be section.key=value"),
+        ("control.state_encoding=bogus", "must be one of relative, absolute, lanes"),
+        ("a.b.c=1", "must be section.key=value"),
+    ):
+        code, out, err = _main(capsys, "collect", "--profile", "smoke", "--lake", str(lake),
+                               "--set", setting)  # fmt: skip
+        assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, setting
+        assert says in err, err
+    assert not lake.exists()  # nothing written
+    args = ("ringlake", "collect", "--profile", "smoke", "--lake", str(lake), "--run", "short",
+            "--scenarios", SCENARIO, "--phases", "baseline", "--workers", "1",
+            "--set", "sim.sim_s=110", "--set", "control.state_encoding=lanes")  # fmt: skip
+    run_cli(*args)
+    snapshot = json.loads((lake / "runs" / "run=short" / "run.json").read_text())["profile"]
+    assert snapshot["settings"] == ["sim.sim_s=110", "control.state_encoding=lanes"]
+    assert snapshot["sim"]["sim_s"] == 110.0 and snapshot["control"]["state_encoding"] == "lanes"
+    again = run_cli(*args).stdout  # the same settings resume (nothing to do)
+    assert "0 episode(s) written, 2 already committed" in again
+    code, out, err = _main(capsys, *args[1:-1], "control.state_encoding=relative")
+    assert code == 2 and "different profile" in err
+
+
+def test_every_command_help_says_what_it_does_its_defaults_and_an_example(
+    capsys: pytest.CaptureFixture,
+) -> None:
+    for command in ("collect", "catalog", "audit", "sql", "shell", "check", "summary",
+                    "compare", "report", "replay"):  # fmt: skip
+        code, out, _ = _main(capsys, command, "--help")
+        assert code == 0 and "examples:\n  " in out and "default" in out, command
+        assert len(out.split("\n\n")[1]) > 60, command  # a description before the options

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from lake.catalog import connect
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, usage
 from lake.schema import PHASES, lake_root
 
 
@@ -122,10 +122,20 @@ def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    report = sub.add_parser("report", help="one offline HTML report per run")
+    report = sub.add_parser(
+        "report",
+        help="one offline HTML report per run",
+        **usage(
+            "One offline HTML report per run, <out>/<run>/index.html: every figure, drawn from\n"
+            "the catalog's relations (--png: each also as PNG and SVG).",
+            "ringlake report --lake data/lake --run repro --png",
+        ),
+    )
     report.add_argument("--lake", help="lake root (default $RINGLAKE_LAKE, else data/lake)")
     report.add_argument("--run", help="run name (default: the lake's only run)")
-    report.add_argument("--out", default="reports", help="folder; writes <out>/<run>/index.html")
+    report.add_argument(
+        "--out", default="reports", help="folder; writes <out>/<run>/index.html (default reports)"
+    )
     report.add_argument(
         "--png", action="store_true", help="also each figure as a PNG (2x scale) and an SVG"
     )
@@ -147,7 +157,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     report.set_defaults(func=cmd_report)
 
-    replay = sub.add_parser("replay", help="one episode as a Rerun .rrd recording")
+    replay = sub.add_parser(
+        "replay",
+        help="one episode as a Rerun .rrd recording",
+        **usage(
+            "One committed episode as a Rerun recording (.rrd) of the ring and every vehicle\n"
+            "every step, to open with `rerun FILE` (docs/replay.md says what it holds).",
+            "ringlake replay --lake data/lake --run repro --scenario d70_av75 --episode 0",
+        ),
+    )
     replay.add_argument("--lake", help="lake root (default $RINGLAKE_LAKE, else data/lake)")
     replay.add_argument("--run", help="run name (default: the lake's only run)")
     replay.add_argument(
@@ -162,7 +180,15 @@ def main(argv: list[str] | None = None) -> int:
     replay.add_argument("--web-port", type=_port, default=9090, help="web viewer port for --serve")
     replay.set_defaults(func=cmd_replay)
 
-    columns = sub.add_parser("columns", help="the column dictionary as Markdown (docs/columns.md)")
+    columns = sub.add_parser(
+        "columns",
+        help="the column dictionary as Markdown (docs/columns.md)",
+        **usage(
+            "The column dictionary as Markdown: every column of the lake and every relation of\n"
+            "the catalog, with its parameters and columns (docs/columns.md is its output).",
+            "python -m viz columns > docs/columns.md",
+        ),
+    )
     columns.set_defaults(func=cmd_columns)
 
     args = parser.parse_args(argv)
