@@ -1,6 +1,6 @@
 """python -m collect run --profile demo|smoke|paper|idm|bench|FILE.toml [--lake] [--run]
 [--scenarios] [--phases] [--workers N] [--executor pool|ray [--address auto|HOST:PORT]]
-[--set SECTION.KEY=VALUE ...];
+[--set SECTION.KEY=VALUE ...] [--no-tensorboard];
 python -m collect verify --run R --phase P --scenario S --episode E;
 python -m collect audit [--profile] [--scenarios] [--episodes] [--sim-s] [--settings] [--cuts]
 [--out FILE] (also `ringlake audit`)"""
@@ -8,6 +8,7 @@ python -m collect audit [--profile] [--scenarios] [--episodes] [--sim-s] [--sett
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import shlex
 import sys
 import time
@@ -57,6 +58,10 @@ def run_command(args: argparse.Namespace) -> int:
             if p not in PHASES:
                 raise ProfileError(f"--phases: {p!r} is not a phase; allowed: {', '.join(PHASES)}")
         selected = profile.with_overrides(scenarios=scenarios, phases=phases)
+        if args.no_tensorboard:  # a view, not the run's identity: its snapshot stays as loaded
+            selected = selected.with_overrides(
+                train=dataclasses.replace(selected.train, tensorboard=False)
+            )
         run = check_name(profile.name if args.run is None else args.run, "--run")
     except ProfileError as e:
         return _usage_error(str(e))
@@ -166,6 +171,12 @@ like the profile's own keys and recorded in the run's run.json with the resolved
     run.add_argument("--workers", type=int, help="parallel processes (default: number of cores)")
     run.add_argument("--executor", choices=EXECUTORS, default="pool", help="default: pool")
     run.add_argument("--address", help="with --executor ray: auto or HOST:PORT of a Ray cluster")
+    run.add_argument(
+        "--no-tensorboard", action="store_true",
+        help="write no TensorBoard event files of the training (default: written beside the "
+        "run, <lake>/runs/run=<run>/tensorboard/, unless the profile sets train.tensorboard = "
+        "false)",
+    )  # fmt: skip
     run.add_argument(
         "--set", action="append", default=[], metavar="SECTION.KEY=VALUE", dest="settings",
         help="a profile key's value for this run, repeatable (a TOML value; a bare word is a "

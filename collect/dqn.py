@@ -139,8 +139,11 @@ def td_update(
     batch: tuple[torch.Tensor, ...],
     gamma: float,
     double: bool = False,
+    stats: list[tuple[float, float]] | None = None,
 ) -> float:
-    """One gradient step on the Huber TD loss; returns the loss before the step.
+    """One gradient step on the Huber TD loss; returns the loss before the step, and appends
+    to `stats` (if given) the minibatch's mean absolute TD error and mean Q(s, a), read from
+    the step's own tensors (nothing is computed again, nothing changes).
 
     Episodes end by a time limit, not a terminal state, so every transition bootstraps.
     `double`: the online network picks the next action and the target network values it
@@ -158,6 +161,9 @@ def td_update(
     optimizer.zero_grad()
     loss.backward()
     optimizer.step()
+    if stats is not None:
+        q = q.detach()
+        stats.append(((y - q).abs().mean().item(), q.mean().item()))
     return loss.item()
 
 
@@ -202,15 +208,19 @@ class Learner:
 
 
 def update(
-    learner: Learner, buffer: ReplayBuffer, cfg: Dqn, rng: np.random.Generator
+    learner: Learner,
+    buffer: ReplayBuffer,
+    cfg: Dqn,
+    rng: np.random.Generator,
+    stats: list[tuple[float, float]] | None = None,
 ) -> float | None:
     """One TD step on a minibatch from `buffer` if it holds one (else None: no update);
-    returns the loss."""
+    returns the loss (and `td_update`'s `stats`)."""
     if buffer.size < cfg.batch_size:
         return None
     batch = buffer.sample(cfg.batch_size, rng)
     loss = td_update(
-        learner.online, learner.target, learner.optimizer, batch, cfg.gamma, cfg.double
+        learner.online, learner.target, learner.optimizer, batch, cfg.gamma, cfg.double, stats
     )
     learner.updates += 1
     return loss

@@ -136,6 +136,9 @@ class Train:
     sim_s: float = field(default=1200.0, metadata=_range(1.0, 100_000.0))
     # simulations of the scenario that feed its learner, in synchronous rounds (1: serial)
     actors: int = field(default=1, metadata=_range(1, 1024))
+    # TensorBoard event files of the training beside the run (a view of the lake's records;
+    # `collect run --no-tensorboard` also turns them off)
+    tensorboard: bool = True
 
 
 @dataclass(frozen=True)
@@ -220,6 +223,8 @@ class Profile:
         snapshot = dataclasses.asdict(self)
         if not self.fleets:  # so that a profile without fleets keeps the snapshot it had before
             del snapshot["fleets"]
+        if self.train.tensorboard:  # the default: the snapshot as before the key existed
+            del snapshot["train"]["tensorboard"]
         return snapshot
 
     def with_overrides(self, **changes: Any) -> Profile:

@@ -59,6 +59,7 @@ from collect.checkpoint import (
 )
 from collect.dqn import Learner, epsilon, learning_rate, sync_due, sync_target, update
 from collect.env import Observation, Progress
+from collect.events import TrainingEvents
 from collect.fleets import (
     FleetLearner,
     Policy,
@@ -92,12 +93,13 @@ def run_loop(
     cfg: Dqn | None = None,
     learning: int = 0,
     record: bool = True,
+    events: TrainingEvents | None = None,
 ) -> tuple[list[list[int]], list[float]]:
     """One episode in each of len(seeds) environments, stepped together: env k's AVs act by
     `policies[k]` (one per fleet, or one for every AV), each network in `nets` stores its AVs'
     transitions and, with `learning` > 0, makes `learning` TD updates (`cfg`, the profile's
-    `[dqn]`) every `train_every_steps` steps. Returns the transitions each network stored per
-    environment, and the TD losses."""
+    `[dqn]`) every `train_every_steps` steps (each reported to `events`, if given). Returns the
+    transitions each network stored per environment, and the TD losses."""
     rngs = [seed_episode(seed) for seed in seeds]  # the seeding block, one per episode
     minibatches = learner_rng(seeds[0])
     obs = envs.reset(seeds, episodes, record)
@@ -114,10 +116,13 @@ def run_loop(
         if learning and steps % cfg.train_every_steps == 0:
             for _ in range(learning):
                 for net in nets:
-                    loss = update(net.learner, net.buffer, cfg, minibatches)  # learn
+                    stats = [] if events is not None else None
+                    loss = update(net.learner, net.buffer, cfg, minibatches, stats)  # learn
                     if loss is None:
                         continue
                     losses.append(loss)
+                    if events is not None:
+                        events.update(net, loss, *stats[0])
                     if sync_due(net.learner, cfg):
                         sync_target(net.learner)  # sync
         obs = nxt
@@ -145,7 +150,8 @@ def train_scenario(
 ) -> list[dict[str, Any] | None]:
     """Train (or resume training) one scenario in rounds of `train.actors` episodes; one result
     per episode, None where committed. With K > 1 actors, their environments live in processes
-    of this machine (`envs_on` "process") or in Ray actors ("ray")."""
+    of this machine (`envs_on` "process") or in Ray actors ("ray"). With `train.tensorboard`,
+    TensorBoard event files beside the run (`collect.events`)."""
     n, k = profile.train.episodes, profile.train.actors
     torch.set_num_threads(profile.dqn.torch_threads)
     nets = new_learners(profile, scenario)  # one per network of the fleets
@@ -164,11 +170,18 @@ def train_scenario(
             refill_buffers(profile, lake, run, scenario, nets, envs)
         for net in nets:  # written, but not their round
             remove_checkpoints_after(lake, run, scenario, start, net.key)
-        for first in range(start, n, k):
-            episodes = list(range(first, min(first + k, n)))
-            results += train_round(profile, lake, run, scenario, episodes, nets, envs)
-            for e in episodes if progress is not None else ():
-                progress(e, None)
+        events = (
+            TrainingEvents(lake, run, scenario, nets, start) if profile.train.tensorboard else None
+        )
+        try:
+            for first in range(start, n, k):
+                episodes = list(range(first, min(first + k, n)))
+                results += train_round(profile, lake, run, scenario, episodes, nets, envs, events)
+                for e in episodes if progress is not None else ():
+                    progress(e, None)
+        finally:
+            if events is not None:
+                events.close()
     return results
 
 
@@ -180,9 +193,10 @@ def train_round(
     episodes: list[int],
     nets: list[FleetLearner],
     envs: Envs,
+    events: TrainingEvents | None = None,
 ) -> list[dict[str, Any] | None]:
     """One round: its episodes played and learnt from (`run_loop`), then each network's
-    checkpoint, then the commits."""
+    checkpoint, then the commits (then, with `events`, the round's TensorBoard events)."""
     schedules = [exploration(profile, e) for e in episodes]
     lr = schedules[0][2]  # the round's updates run at its first episode's learning rate
     for net in nets:
@@ -193,7 +207,9 @@ def train_round(
     ]
     learning = sum(not warm for warm, _, _ in schedules)  # updates per learning step
     seeds = [train_seed(profile, e) for e in episodes]
-    stored, losses = run_loop(envs, seeds, episodes, policies, nets, profile.dqn, learning)
+    stored, losses = run_loop(
+        envs, seeds, episodes, policies, nets, profile.dqn, learning, events=events
+    )
     for net, counts in zip(nets, stored, strict=True):  # before the commits
         net.stored += counts
         save_checkpoint(lake, run, scenario, episodes[-1] + 1, net.learner, net.stored, net.key)
@@ -202,7 +218,10 @@ def train_round(
         {"mean_loss": mean_loss, "epsilon": eps, "learning_rate": None if warm else lr}
         for warm, eps, _ in schedules
     ]
-    return envs.finish(extras)
+    results = envs.finish(extras)
+    if events is not None:  # read back from the lake: the events are a view of its records
+        events.round_done(episodes)
+    return results
 
 
 def refill_buffers(

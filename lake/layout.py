@@ -8,6 +8,7 @@
 <lake>/runs/run=<run>/run.json                   profile snapshot, code version, created_at
 <lake>/runs/run=<run>/ring.net.xml               the SUMO network the run drove on
 <lake>/runs/run=<run>/writer.lock                held (fcntl) by the collection writing the run
+<lake>/runs/run=<run>/tensorboard/scenario=<s>/  TensorBoard events of the training (a view)
 <lake>/checkpoints/run=<run>/scenario=<scenario>/episode-<NNNNN>.pt
 <lake>/checkpoints/run=<run>/scenario=<scenario>/fleet=<fleet>/episode-<NNNNN>.pt   (with fleets)
 <lake>/catalog.duckdb                            DuckDB views pinned to one version of the lake
@@ -157,6 +158,12 @@ def network_path(lake: Path, run: str) -> Path:
 
 def lock_path(lake: Path, run: str) -> Path:
     return run_dir(lake, run) / LOCK_NAME
+
+
+def tensorboard_dir(lake: Path, run: str, scenario: str) -> Path:
+    """The TensorBoard event files of a scenario's training (a view of the lake's training
+    records, not part of the lake's contract): `tensorboard --logdir <lake>/runs/run=<run>`."""
+    return run_dir(lake, run) / "tensorboard" / f"scenario={scenario}"
 
 
 def run_json_glob() -> str:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib.util
 import io
 import json
 import warnings
@@ -18,7 +19,8 @@ import numpy as np
 import polars as pl
 import pyarrow.parquet as pq
 import pytest
-from conftest import run_cli
+import yaml
+from conftest import ROOT, run_cli
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test
 from scipy import stats
@@ -316,3 +318,84 @@ def test_every_command_help_says_what_it_does_its_defaults_and_an_example(
         code, out, _ = _main(capsys, command, "--help")
         assert code == 0 and "examples:\n  " in out and "default" in out, command
         assert len(out.split("\n\n")[1]) > 60, command  # a description before the options
+
+
+def test_licence_and_citation_name_the_project_and_the_paper() -> None:
+    root = Path(__file__).resolve().parent.parent
+    assert (
+        "Apache License\n                           Version 2.0" in (root / "LICENSE").read_text()
+    )
+    cff = yaml.safe_load((root / "CITATION.cff").read_text())
+    assert cff["cff-version"] == "1.2.0" and cff["license"] == "Apache-2.0"
+    assert cff["title"].startswith("ringlake") and cff["authors"]
+    (paper,) = cff["references"]
+    assert [a["family-names"] for a in paper["authors"]] == ["Chen", "Li", "Zhang"]
+    assert paper["identifiers"][0]["value"] == "arXiv:2511.04883"
+    assert paper["url"] == "https://arxiv.org/abs/2511.04883"
+
+
+def _scalars(folder: Path) -> dict[str, list[tuple[int, float]]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(folder))
+    acc.Reload()
+    return {tag: [(e.step, e.value) for e in acc.Scalars(tag)] for tag in acc.Tags()["scalars"]}
+
+
+def test_training_writes_tensorboard_events_that_are_a_view_of_the_lake(tmp_path: Path) -> None:
+    """The smoke training of one scenario with its events and, as another run, without them:
+    the same training episodes hash for hash; the events hold every TD update and every
+    episode's values as the lake's records have them."""
+    lake = tmp_path / "lake"
+    base = ("ringlake", "collect", "--profile", "smoke", "--lake", str(lake), "--scenarios",
+            SCENARIO, "--phases", "train", "--workers", "1")  # fmt: skip
+    run_cli(*base, "--run", "with")
+    run_cli(*base, "--run", "without", "--no-tensorboard")
+    assert not (lake / "runs" / "run=without" / "tensorboard").exists()
+    with connect(lake) as con:
+        records = fetch(con, "episode_records").to_pylist()
+    by_run = {r["run"]: {} for r in records}
+    for r in records:
+        by_run[r["run"]][r["episode"]] = r
+    assert sorted(by_run["with"]) == [0, 1, 2]
+    for e, r in by_run["with"].items():
+        assert r["steps_sha256"] == by_run["without"][e]["steps_sha256"]
+    folder = lake / "runs" / "run=with" / "tensorboard" / f"scenario={SCENARIO}"
+    episodes, updates = _scalars(folder / "episodes"), _scalars(folder / "updates")
+    for e, r in by_run["with"].items():
+        assert dict(episodes["total_reward"])[e] == pytest.approx(r["total_reward"], rel=1e-6)
+        assert dict(episodes["return_per_av"])[e] == pytest.approx(
+            r["total_reward"] / r["n_av"], rel=1e-6
+        )
+        assert dict(episodes["epsilon"])[e] == pytest.approx(r["epsilon"], rel=1e-6)
+        assert dict(episodes["lane_changes"])[e] == r["lane_changes"]
+    trained = [e for e, r in by_run["with"].items() if r["mean_loss"] is not None]
+    assert trained and all(dict(episodes["mean_loss"])[e] > 0 for e in trained)
+    assert sorted(dict(episodes["mean_q"])) == trained  # the episodes that made updates
+    steps = [s for s, _ in updates["loss"]]
+    assert steps == list(range(1, len(steps) + 1)) and len(steps) > 0  # every update, once
+    assert [s for s, _ in updates["td_error"]] == steps == [s for s, _ in updates["q"]]
+    losses = [v for _, v in updates["loss"]]
+    first = by_run["with"][trained[0]]["mean_loss"]  # the round's mean over its updates
+    per_episode = len(steps) // len(trained)
+    assert np.mean(losses[:per_episode]) == pytest.approx(first, rel=1e-5)
+
+
+def test_sb3_example_trains_through_the_registry_id_and_compares(tmp_path: Path) -> None:
+    """SB3's DQN in a SubprocVecEnv of two copies, briefly; one evaluation episode recorded
+    with its twins, compared by `run_compare` with its own comparators."""
+    spec = importlib.util.spec_from_file_location("sb3_ring", ROOT / "examples" / "sb3_ring.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    lake = tmp_path / "lake"
+    result = example.main(["--timesteps", "200", "--envs", "2", "--eval-episodes", "1",
+                           "--lake", str(lake), "--run", "sb3"])  # fmt: skip
+    assert len(result["eval_mean_reward"]) == 1 and np.isfinite(result["eval_mean_reward"][0])
+    snapshot = json.loads((lake / "runs" / "run=sb3" / "run.json").read_text())["profile"]
+    assert snapshot["policy"] == example.POLICY
+    arms = {(r["phase_b"], r["cls"]): r for r in result["compare"]}
+    assert set(arms) == {
+        (p, c) for p in ("baseline", "keep", "random", "seek") for c in ("AV", "HV")
+    }
+    assert all(r["n_pairs"] == 1 and r["policy_a"] == example.POLICY for r in arms.values())
+    assert arms[("keep", "AV")]["reward_diff"] is not None
