@@ -1,10 +1,11 @@
-"""ringlake collect | catalog | audit | sql | shell | check | summary | report | replay  [...]
+"""ringlake collect | catalog | audit | sql | shell | check | summary | compare | report | replay
+[...]  (`ringlake COMMAND --help` says what each does, its defaults and an example)
 
 `collect` runs `python -m collect run` with the same arguments, then builds the lake's catalog
 with the relations of `queries`; `catalog` builds it alone. The other commands pass their
 arguments to the package that owns them: `audit` (the physics audit, `collect.audit`) to
-`collect`, `sql`, `shell`, `check` to `lake`, `summary` to `queries`, `report`, `replay` to
-`viz`.
+`collect`, `sql`, `shell`, `check` to `lake`, `summary` and `compare` (one policy against
+others on shared seeds, `queries.run_compare`) to `queries`, `report`, `replay` to `viz`.
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ import duckdb
 import collect.__main__
 import lake.__main__
 import queries.__main__
+import queries.run_compare
 import viz.__main__
 from lake.catalog import LakeError
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, usage
 from lake.growth import grow_catalog
 from lake.schema import lake_root
 from queries.install import APPENDABLE, code_stamp, install
@@ -32,6 +34,7 @@ PASS_THROUGH: dict[str, tuple[Callable[[list[str]], int | None], list[str]]] = {
     "shell": (lake.__main__.main, ["shell"]),
     "check": (lake.__main__.main, ["check"]),
     "summary": (queries.__main__.main, ["summary"]),
+    "compare": (queries.run_compare.main, []),
     "report": (viz.__main__.main, ["report"]),
     "replay": (viz.__main__.main, ["replay"]),
 }
@@ -86,9 +89,21 @@ def main(argv: list[str] | None = None) -> int:
             return code
         return catalog(_lake_of(rest)) or code
     if command == "catalog":
-        parser = OneLineParser(prog="ringlake catalog", description=catalog.__doc__)
+        parser = OneLineParser(
+            prog="ringlake catalog",
+            **usage(
+                "Bring <lake>/catalog.duckdb up to date: the lake's own views (at the latest\n"
+                "version, or --as-of), then the relations of queries, computing only the rows of\n"
+                "episodes committed since the last build (--full: all; a changed profile or code:\n"
+                "all, and it says so). `ringlake collect` does it at its end.",
+                "ringlake catalog --lake data/lake",
+                "ringlake catalog --lake data/lake --as-of 40",
+            ),
+        )
         parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
-        parser.add_argument("--as-of", type=int, help="pin the catalog to this table version")
+        parser.add_argument(
+            "--as-of", type=int, help="pin the catalog to this table version (default: latest)"
+        )
         parser.add_argument(
             "--full", action="store_true", help="recompute every episode's rows, not only new ones"
         )
