@@ -22,6 +22,7 @@ from collect.profile import (
     parse_scenario,
 )
 from lake.cli import OneLineParser
+from lake.layout import check_lake_path
 from lake.lock import RunLock, RunLocked
 from lake.schema import NETWORK_FILE, PHASES, lake_root
 from lake.writer import prepare_run, run_bytes, write_run
@@ -63,6 +64,10 @@ def run_command(args: argparse.Namespace) -> int:
     lake = lake_root(args.lake)
     if lake.exists() and not lake.is_dir():
         return _usage_error(f"--lake {lake}: a file, not a lake folder")
+    try:
+        check_lake_path(lake)
+    except ValueError as e:
+        return _usage_error(str(e))
     try:  # before anything is written: a cluster that is not there is a usage error
         executor = make_executor(args.executor, args.workers, args.address)
     except ExecutorError as e:

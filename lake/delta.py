@@ -72,12 +72,16 @@ def writer_id() -> str:
     return f"pid {os.getpid()} on {socket.gethostname()}"
 
 
+def table_uri(lake: Path, table: str) -> str:
+    """The table's `file://` URI, percent-encoded: delta-rs reads a plain path as a URI, so a
+    lake whose path holds a space, `#`, `%` or non-ASCII characters is named by its URI."""
+    return table_dir(lake, table).resolve().as_uri()
+
+
 def exists(lake: Path, table: str) -> bool:
     if (str(table_dir(lake, table).resolve()), table) in _OPEN:
         return True  # opened by this process: tables are never deleted
-    return delta_log_dir(lake, table).is_dir() and DeltaTable.is_deltatable(
-        str(table_dir(lake, table))
-    )
+    return delta_log_dir(lake, table).is_dir() and DeltaTable.is_deltatable(table_uri(lake, table))
 
 
 def ensure_table(lake: Path, table: str) -> None:
@@ -88,7 +92,7 @@ def ensure_table(lake: Path, table: str) -> None:
     root.mkdir(parents=True, exist_ok=True)
     try:
         create_table_with_add_actions(
-            str(root),
+            table_uri(lake, table),
             _DELTA_SCHEMAS[table],
             [],
             mode="ignore",
@@ -103,13 +107,13 @@ def ensure_table(lake: Path, table: str) -> None:
 
 def open_table(lake: Path, table: str, version: int | None = None) -> DeltaTable:
     """The table at `version` (else its latest version); latest ones are cached per process."""
-    root = str(table_dir(lake, table).resolve())
+    uri = table_uri(lake, table)
     if version is not None:
-        return DeltaTable(root, version=version)
-    key = (root, table)
+        return DeltaTable(uri, version=version)
+    key = (str(table_dir(lake, table).resolve()), table)
     dt = _OPEN.get(key)
     if dt is None:
-        dt = _OPEN[key] = DeltaTable(root)
+        dt = _OPEN[key] = DeltaTable(uri)
     else:
         dt.update_incremental()
     return dt
@@ -127,12 +131,21 @@ def committed_files(lake: Path, table: str) -> list[DataFile]:
     return files(open_table(lake, table)) if exists(lake, table) else []
 
 
+def _local_path(uri: str) -> str:
+    """The local path of a delta-rs `file://` URI (or of a plain path), percent-decoded."""
+    if uri.startswith("file://"):
+        return urllib.parse.unquote(uri.removeprefix("file://"))
+    return uri
+
+
 def partition_files(dt: DeltaTable, run: str, phase: str, scenario: str) -> list[DataFile]:
     filters = [(k, "=", v) for k, v in partition_values(run, phase, scenario).items()]
-    root = Path(dt.table_uri.removeprefix("file://"))
+    # delta-rs percent-encodes the table's URI and its files' (a lake at "my lake" is
+    # file:///.../my%20lake): both are decoded before they are compared
+    root = Path(_local_path(dt.table_uri))
     found = []
     for uri in dt.file_uris(file_pruning_predicate=filters):
-        rel = Path(urllib.parse.unquote(uri.removeprefix("file://"))).relative_to(root)
+        rel = Path(_local_path(uri)).relative_to(root)
         f = parse_data_file(rel.as_posix())
         if f is not None:
             found.append(f)

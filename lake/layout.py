@@ -53,6 +53,25 @@ def lake_root(path: str | os.PathLike | None = None) -> Path:
     return Path(env) if env else DEFAULT_LAKE
 
 
+# What the libraries under the lake cannot open: delta-rs decodes a `%` followed by two hex
+# digits in a path (a lake at "a%20b" is looked for at "a b"), DuckDB ends a database's path at
+# `?`, and a control character (a newline) cannot be printed in one line.
+_UNSUPPORTED_PATH = re.compile(r"%[0-9A-Fa-f]{2}|\?|[\x00-\x1f\x7f]")
+
+
+def check_lake_path(lake: Path) -> Path:
+    """`lake` if the lake's libraries can open a lake there (spaces, `#`, `%` and non-ASCII
+    letters are fine); ValueError naming what is not."""
+    m = _UNSUPPORTED_PATH.search(str(lake))
+    if m is not None:
+        raise ValueError(
+            f"--lake {str(lake)!r}: {m[0]!r} cannot be in a lake's path (delta-rs reads `%XX` "
+            "as an escape, DuckDB ends a path at `?`, and no control characters); allowed: "
+            "any other characters, spaces, `#`, `%` and non-ASCII letters included"
+        )
+    return lake
+
+
 def new_token() -> str:
     """A writer attempt's token: 64 random bits, so names never collide across hosts."""
     return uuid.uuid4().hex[:16]
