@@ -21,10 +21,12 @@ import os
 import queue
 import socket
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from multiprocessing.managers import SyncManager
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
 from collect.jobs import Job, init_worker, run_job
+from collect.orphans import die_with_parent
 from collect.profile import Profile
 
 EXECUTORS = ("pool", "ray")
@@ -78,10 +80,15 @@ class PoolExecutor:
 
     def __enter__(self) -> PoolExecutor:
         ctx = mp.get_context("spawn")
-        self._manager = ctx.Manager()
+        # the manager's process (the progress queue) dies with the driver too
+        self._manager = SyncManager(ctx=ctx)
+        self._manager.start(die_with_parent, (os.getpid(),))
         self._queue = self._manager.Queue()
         self._pool = ProcessPoolExecutor(
-            self.workers, mp_context=ctx, initializer=init_worker, initargs=(self._queue,)
+            self.workers,
+            mp_context=ctx,
+            initializer=init_worker,
+            initargs=(self._queue, "process", os.getpid()),
         )
         return self
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from collect.orphans import die_with_parent
 from collect.profile import Profile
 
 
@@ -27,10 +28,14 @@ _progress_queue: Any = None
 _envs_on = "process"  # where a training's K > 1 environments live: "process" or "ray"
 
 
-def init_worker(progress_queue: Any, envs_on: str = "process") -> None:
-    """A worker process's set-up: the sweep's progress queue, and where actors live."""
+def init_worker(progress_queue: Any, envs_on: str = "process", driver: int | None = None) -> None:
+    """A worker process's set-up: the sweep's progress queue, and where actors live; a local
+    worker (`driver`: the pid of the collection that started it) dies with its driver, so that
+    nothing is committed without the driver's writer lock."""
     global _progress_queue, _envs_on
     _progress_queue, _envs_on = progress_queue, envs_on
+    if driver is not None:
+        die_with_parent(driver)
 
 
 def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, Any] | None]:

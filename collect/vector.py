@@ -18,6 +18,7 @@ loop, which sends actions and receives observations.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import traceback
 from pathlib import Path
 from typing import Any, Protocol
@@ -25,6 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from collect.env import Observation, Progress, RingEnv
+from collect.orphans import die_with_parent
 from lake.writer import AlreadyCommitted, EpisodeWriter, StepsHasher, episode_record
 
 
@@ -149,8 +151,10 @@ class LocalEnvs:
         return [self.slot.finish(extras[0])]
 
 
-def _serve(conn: Any, args: tuple, progress_queue: Any) -> None:
-    """An environment process: one `EnvSlot`, its methods called over `conn` until "close"."""
+def _serve(conn: Any, args: tuple, progress_queue: Any, parent: int) -> None:
+    """An environment process: one `EnvSlot`, its methods called over `conn` until "close";
+    it dies with the process that started it (`parent`), as that one dies with its driver."""
+    die_with_parent(parent)
     scenario, phase = args[1], args[2]
 
     def progress(episode: int, t: float | None) -> None:
@@ -200,7 +204,9 @@ class ProcessEnvs(_RemoteEnvs):
         self._conns, self._procs = [], []
         for _ in range(k):
             mine, theirs = ctx.Pipe()
-            proc = ctx.Process(target=_serve, args=(theirs, args, progress_queue), daemon=True)
+            proc = ctx.Process(
+                target=_serve, args=(theirs, args, progress_queue, os.getpid()), daemon=True
+            )
             proc.start()
             theirs.close()
             self._conns.append(mine)

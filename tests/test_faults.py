@@ -5,12 +5,19 @@ simulations in one process, seeding, and the end line's count."""
 
 from __future__ import annotations
 
+import contextlib
+import os
 import shutil
+import signal
+import time
 from pathlib import Path
 
 import pytest
 from conftest import run_cli
-from test_lake_faults import _hashes, _tree
+from test_lake_faults import _hashes, _popen, _tree
+
+from lake.check import check_lake
+from lake.layout import TABLES
 
 # --- 1. odd lake paths ---------------------------------------------------------------------------
 
@@ -60,3 +67,58 @@ def test_a_lake_path_the_libraries_cannot_open_is_one_line_and_writes_nothing(
     (line,) = result.stderr.strip().splitlines()
     assert "cannot be in a lake's path" in line and "allowed:" in line, line
     assert _tree(tmp_path) == {}
+
+
+# --- 2. the driver killed alone ------------------------------------------------------------------
+
+
+def _session(sid: int) -> list[int]:
+    """The live processes of session `sid` (a driver started with start_new_session and
+    everything it started)."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":  # fields: state, ppid, pgrp, session
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+def _log_versions(lake: Path) -> dict[str, int]:
+    return {t: len(list((lake / t / "_delta_log").glob("*.json"))) for t in TABLES}
+
+
+def test_workers_die_within_seconds_of_their_driver_and_commit_nothing_after(
+    tmp_path: Path,
+) -> None:
+    """kill -9 of the driver's pid alone (not its group): its workers and their environment
+    processes follow within seconds, nothing is committed after, and the next run resumes."""
+    lake = tmp_path / "lake"
+    args = ("collect", "run", "--profile", "smoke", "--lake", str(lake))
+    args += ("--phases", "baseline", "--scenarios", "d25_av50", "--workers", "1")
+    driver = _popen(*args)
+    try:
+        deadline = time.time() + 300  # a loaded machine: time for the start
+        while not list(lake.glob("steps/**/*.inprogress")) and time.time() < deadline:
+            time.sleep(0.02)  # an episode is being written (it takes a few seconds)
+        assert len(_session(driver.pid)) >= 3, "the driver, its manager and a worker"
+        versions = _log_versions(lake)
+        os.kill(driver.pid, signal.SIGKILL)
+        driver.wait(timeout=10)  # not communicate(): a live orphan would hold its pipes open
+        killed = time.time()
+        while _session(driver.pid) and time.time() < killed + 5:
+            time.sleep(0.05)
+        assert _session(driver.pid) == [], "workers outlived their driver by 5 s"
+        time.sleep(1)
+        assert _log_versions(lake) == versions  # the episode under way never committed
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(driver.pid, signal.SIGKILL)
+        driver.stdout.close()
+        driver.stderr.close()
+    assert check_lake(lake).ok
+    run_cli(*args)
+    report = check_lake(lake, hashes=True)
+    assert report.ok and report.episodes == 2 and not report.notes, report.notes
