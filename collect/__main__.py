@@ -21,7 +21,7 @@ from collect.profile import (
     load_profile,
     parse_scenario,
 )
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, interrupt_code, interruptible
 from lake.layout import check_lake_path
 from lake.lock import RunLock, RunLocked
 from lake.schema import NETWORK_FILE, PHASES, lake_root
@@ -114,13 +114,15 @@ def _collect(profile, selected, scenarios, phases, run: str, lake: Path, executo
     t0 = time.perf_counter()
     try:
         summary = run_sweep(profile, lake, run, jobs, executor)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        if sys.stderr.isatty():
+            print(file=sys.stderr)  # below the progress bar
         print(
-            "\ninterrupted: committed episodes are kept, unfinished ones left no trace; "
+            "interrupted: committed episodes are kept, unfinished ones left no trace; "
             "run the same command again to resume",
             file=sys.stderr,
         )
-        return 130
+        return interrupt_code(e)
     # the per-job summary first: nothing after it (a full disk) can hide it
     for failure in summary.failures:
         print(f"failed: {failure}", file=sys.stderr)
@@ -135,6 +137,7 @@ def _collect(profile, selected, scenarios, phases, run: str, lake: Path, executo
     return 1 if summary.failures else 0
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m collect", description="ringlake collection")
     sub = parser.add_subparsers(dest="command", required=True)

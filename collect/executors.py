@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
 from collect.jobs import Job, init_worker, run_job
-from collect.orphans import die_with_parent
+from collect.orphans import start_worker
 from collect.profile import Profile
 
 EXECUTORS = ("pool", "ray")
@@ -70,6 +70,20 @@ class Executor(Protocol):
         """One line for the end summary: where the jobs ran."""
 
 
+STOP_S = 10.0  # how long a stopped worker may take to remove its episode's files
+
+
+def _stop_all(processes: list[Any]) -> None:
+    """SIGTERM to each process (a worker removes its unfinished files and exits), then SIGKILL
+    to any still alive after STOP_S."""
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=STOP_S)
+        if process.is_alive():
+            process.kill()
+
+
 class PoolExecutor:
     """Up to `workers` spawned processes on this machine (fork would let libsumo be inherited);
     spawned as jobs arrive, so a sweep of fewer jobs starts fewer."""
@@ -82,7 +96,7 @@ class PoolExecutor:
         ctx = mp.get_context("spawn")
         # the manager's process (the progress queue) dies with the driver too
         self._manager = SyncManager(ctx=ctx)
-        self._manager.start(die_with_parent, (os.getpid(),))
+        self._manager.start(start_worker, (os.getpid(),))
         self._queue = self._manager.Queue()
         self._pool = ProcessPoolExecutor(
             self.workers,
@@ -93,7 +107,9 @@ class PoolExecutor:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self._pool.shutdown(cancel_futures=True)
+        if exc[0] is not None:  # interrupted (or failed): end the running jobs, do not wait
+            _stop_all(list((getattr(self._pool, "_processes", None) or {}).values()))
+        self._pool.shutdown(wait=exc[0] is None, cancel_futures=True)
         self._manager.shutdown()
 
     def submit(self, profile: Profile, lake: Path, run: str, job: Job) -> None:

@@ -4,11 +4,12 @@ task), reporting progress to the sweep's queue."""
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from collect.orphans import die_with_parent
+from collect.orphans import Stopped, start_worker
 from collect.profile import Profile
 
 
@@ -35,7 +36,7 @@ def init_worker(progress_queue: Any, envs_on: str = "process", driver: int | Non
     global _progress_queue, _envs_on
     _progress_queue, _envs_on = progress_queue, envs_on
     if driver is not None:
-        die_with_parent(driver)
+        start_worker(driver)
 
 
 def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, Any] | None]:
@@ -46,9 +47,14 @@ def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, 
         if _progress_queue is not None:
             _progress_queue.put((job.phase, job.scenario, episode, t))
 
-    if job.phase == "train":
-        return train_scenario(profile, lake, run, job.scenario, progress, _envs_on, _progress_queue)
-    return [
-        evaluation_episode(profile, lake, run, job.phase, job.scenario, episode, progress)
-        for episode in job.episodes
-    ]
+    try:
+        if job.phase == "train":
+            return train_scenario(
+                profile, lake, run, job.scenario, progress, _envs_on, _progress_queue
+            )
+        return [
+            evaluation_episode(profile, lake, run, job.phase, job.scenario, episode, progress)
+            for episode in job.episodes
+        ]
+    except Stopped as e:  # the driver ended the collection: the episode under way cleaned up
+        os._exit(e.code)

@@ -1,4 +1,4 @@
-"""A worker process dies with the process that started it.
+"""A worker process dies with the process that started it, and leaves Ctrl-C to it.
 
 The driver of a collection (`python -m collect run`) holds the run's writer lock, and its
 workers write under it. If the driver is killed alone (`kill -9` of its pid, not of its
@@ -6,6 +6,11 @@ group), its workers must not go on committing without the lock: each worker asks
 for SIGKILL when its parent dies (Linux's `prctl(PR_SET_PDEATHSIG)`), and elsewhere a watchdog
 thread ends it within half a second of its parent's death. What a killed worker leaves is what
 any kill -9 leaves: nothing visible, cleared by the run's next collection.
+
+Ctrl-C reaches every process of the terminal's group; a worker ignores it, and the driver,
+which owns the interruption, ends its workers with SIGTERM and says so in one line
+(`collect.executors`). SIGTERM raises `Stopped` in a worker, so that the episode it was writing
+removes its files on the way out (`lake.writer.EpisodeWriter`) before the worker exits.
 """
 
 from __future__ import annotations
@@ -49,3 +54,20 @@ def die_with_parent(parent: int) -> None:
         threading.Thread(target=_watch, args=(parent,), daemon=True, name="orphan-watch").start()
     if os.getppid() != parent:  # the parent died before the signal was asked for
         os._exit(1)
+
+
+class Stopped(SystemExit):
+    """SIGTERM in a worker: leave the job, cleaning up on the way, and exit (code 143)."""
+
+
+def _stop(signum: int, frame: object) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # once: the clean-up is not interrupted
+    raise Stopped(128 + signum)
+
+
+def start_worker(parent: int) -> None:
+    """A worker process's first act: die with `parent`, leave Ctrl-C to it, and clean up on
+    SIGTERM (`Stopped`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop)
+    die_with_parent(parent)

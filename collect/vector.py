@@ -26,7 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from collect.env import Observation, Progress, RingEnv
-from collect.orphans import die_with_parent
+from collect.orphans import start_worker
 from lake.writer import AlreadyCommitted, EpisodeWriter, StepsHasher, episode_record
 
 
@@ -154,7 +154,7 @@ class LocalEnvs:
 def _serve(conn: Any, args: tuple, progress_queue: Any, parent: int) -> None:
     """An environment process: one `EnvSlot`, its methods called over `conn` until "close";
     it dies with the process that started it (`parent`), as that one dies with its driver."""
-    die_with_parent(parent)
+    start_worker(parent)
     scenario, phase = args[1], args[2]
 
     def progress(episode: int, t: float | None) -> None:
@@ -216,6 +216,9 @@ class ProcessEnvs(_RemoteEnvs):
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if exc[0] is not None:  # stopped or failed: the environments stop too (and clean up)
+            for proc in self._procs:
+                proc.terminate()
         for conn in self._conns:
             try:
                 conn.send(("close", ()))

@@ -18,7 +18,7 @@ from lake.catalog import (
     connect,
 )
 from lake.check import check_lake
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, interruptible
 from lake.layout import lake_root
 
 SHELL_HELP = """\
@@ -119,6 +119,7 @@ def _shell(con: duckdb.DuckDBPyConnection, lake: Path) -> int:
             buffer = ""
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
     # --lake before or after the command: `python -m lake --lake L check` = `... check --lake L`
     lake_option = argparse.ArgumentParser(add_help=False)

@@ -20,6 +20,7 @@ run concurrently, the last one to finish wins, each complete.
 from __future__ import annotations
 
 import contextlib
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -160,9 +161,10 @@ def build_catalog(
                     con.execute(statement)
                 if install is not None:
                     install(con)
-        except BaseException:
+        except BaseException:  # an interruption included: DuckDB's WAL and spill folder go too
             with contextlib.suppress(OSError):
                 temp.with_name(temp.name + ".wal").unlink(missing_ok=True)
+            shutil.rmtree(temp.with_name(temp.name + ".tmp"), ignore_errors=True)
             raise
 
     return publish(catalog_path(lake), write)

@@ -8,7 +8,11 @@ It lives in `lake` because every package may import `lake` (which imports nothin
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+import functools
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
 from typing import NoReturn
 
 USAGE_ERROR = 2
@@ -56,3 +60,56 @@ class OneLineParser(argparse.ArgumentParser):
             if isinstance(sub, OneLineParser):
                 return sub._chosen(parsed)
         return self
+
+
+# --- SIGTERM and Ctrl-C: one line, exit 130 or 143 -----------------------------------------------
+
+INTERRUPTED = {signal.SIGINT: 130, signal.SIGTERM: 143}  # 128 + the signal's number
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT (Ctrl-C) or SIGTERM, raised where the main thread is: every `finally` and
+    `except BaseException` on the way out runs (temporary files are removed, locks released)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_interrupted(signum: int, frame: object) -> None:
+    for s in INTERRUPTED:  # once: the clean-up on the way out is not interrupted again
+        signal.signal(s, signal.SIG_IGN)
+    raise Interrupted(signum)
+
+
+def interrupt_code(e: KeyboardInterrupt) -> int:
+    """The exit code of an interruption: 143 for SIGTERM, 130 for Ctrl-C."""
+    return INTERRUPTED[getattr(e, "signum", signal.SIGINT)]
+
+
+def interruptible(main: Callable[..., int | None]) -> Callable[..., int]:
+    """A command line's `main` that SIGTERM and Ctrl-C end with one line on stderr and exit
+    code 130 (Ctrl-C) or 143 (SIGTERM), never a traceback."""
+
+    @functools.wraps(main)
+    def run(argv: list[str] | None = None) -> int:
+        previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for s in INTERRUPTED:
+                if signal.getsignal(s) in (signal.SIG_DFL, signal.default_int_handler):
+                    previous[s] = signal.signal(s, _raise_interrupted)
+        try:
+            return main(argv) or 0
+        except KeyboardInterrupt as e:
+            name = signal.Signals(getattr(e, "signum", signal.SIGINT)).name
+            print(
+                f"interrupted ({name}): what was complete is kept and nothing half-written is "
+                "left; run the same command again to finish",
+                file=sys.stderr,
+            )
+            return interrupt_code(e)
+        finally:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+
+    return run

@@ -9,7 +9,7 @@ import shlex
 import sys
 from typing import Any
 
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, interruptible
 from queries import paper
 from queries.game.model import V0_TREATMENTS, default_game
 from queries.relations import fetch
@@ -510,6 +510,7 @@ def summary_command(args: argparse.Namespace) -> int:
     return 0
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m queries", description="ringlake queries")
     sub = parser.add_subparsers(dest="command", required=True)

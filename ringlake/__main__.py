@@ -20,7 +20,7 @@ import lake.__main__
 import queries.__main__
 import viz.__main__
 from lake.catalog import LakeError, build_catalog
-from lake.cli import OneLineParser
+from lake.cli import INTERRUPTED, OneLineParser, interruptible
 from lake.schema import lake_root
 from queries.install import install
 
@@ -34,7 +34,7 @@ PASS_THROUGH: dict[str, tuple[Callable[[list[str]], int | None], list[str]]] = {
     "report": (viz.__main__.main, ["report"]),
     "replay": (viz.__main__.main, ["replay"]),
 }
-USAGE_ERROR, INTERRUPTED = 2, 130
+USAGE_ERROR = 2
 
 
 def _lake_of(argv: list[str]) -> str | None:
@@ -65,6 +65,7 @@ def catalog(lake: str | None, as_of: int | None = None) -> int:
     return 0
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = ["collect", "catalog", *PASS_THROUGH]
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     if command == "collect":
         code = collect.__main__.main(["run", *rest]) or 0
         # a usage error wrote nothing; an interrupted collection is resumed, not catalogued
-        if code in (USAGE_ERROR, INTERRUPTED):
+        if code == USAGE_ERROR or code in INTERRUPTED.values():
             return code
         return catalog(_lake_of(rest)) or code
     if command == "catalog":

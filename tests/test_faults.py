@@ -19,6 +19,14 @@ from test_lake_faults import _hashes, _popen, _tree
 from lake.check import check_lake
 from lake.layout import TABLES
 
+
+@pytest.fixture
+def lake_copy(smoke_lake: Path, tmp_path: Path) -> Path:
+    lake = tmp_path / "lake"
+    shutil.copytree(smoke_lake, lake)
+    return lake
+
+
 # --- 1. odd lake paths ---------------------------------------------------------------------------
 
 ODD = "my lake #1 100% données"  # a space, `#`, `%` and non-ASCII letters
@@ -122,3 +130,86 @@ def test_workers_die_within_seconds_of_their_driver_and_commit_nothing_after(
     run_cli(*args)
     report = check_lake(lake, hashes=True)
     assert report.ok and report.episodes == 2 and not report.notes, report.notes
+
+
+# --- 3. SIGTERM and Ctrl-C -----------------------------------------------------------------------
+
+
+def _interrupt(args: tuple[str, ...], ready, signum: int) -> tuple[int, list[str]]:
+    """Start `python -m *args`, send `signum` once `ready()` (Ctrl-C to the whole group, as a
+    terminal does; SIGTERM to the process alone, as `kill` does); its exit code and stderr
+    lines (without the progress lines)."""
+    proc = _popen(*args)
+    try:
+        deadline = time.time() + 300
+        while not ready() and proc.poll() is None and time.time() < deadline:
+            time.sleep(0.005)
+        assert proc.poll() is None, f"ended before it was interrupted: {proc.communicate()}"
+        if signum == signal.SIGINT:
+            os.killpg(proc.pid, signum)
+        else:
+            os.kill(proc.pid, signum)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    return proc.returncode, [e for e in err.splitlines() if e and not e.startswith("collect: ")]
+
+
+def _leftovers(root: Path) -> list[str]:
+    """Temporary files of any writer under `root` (lake files, the catalog and its WAL or
+    spill folder, reports, replays)."""
+    return [
+        str(p.relative_to(root))
+        for p in root.rglob("*")
+        if p.name.endswith((".inprogress", ".partial", ".wal", ".tmp")) or ".inprogress." in p.name
+    ]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_an_interrupted_collection_is_one_line_leaves_nothing_and_resumes(
+    smoke_lake: Path, tmp_path: Path, signum: int
+) -> None:
+    lake = tmp_path / "lake"
+    args = ("ringlake", "collect", "--profile", "smoke", "--lake", str(lake))
+    args += ("--phases", "baseline", "--scenarios", "d25_av50", "--workers", "1")
+    code, errors = _interrupt(args, lambda: any(lake.glob("steps/**/.*.inprogress")), signum)
+    assert code == 128 + signum
+    assert len(errors) == 1 and "interrupted" in errors[0], errors
+    assert _leftovers(lake) == [] and check_lake(lake).ok
+    assert not (lake / "catalog.duckdb").exists()  # an interrupted collection is not catalogued
+    run_cli(*args)
+    ours = [h for h in _hashes(lake) if h[1] == "d25_av50"]
+    assert ours == [h for h in _hashes(smoke_lake, ("baseline",)) if h[1] == "d25_av50"]
+
+
+def test_an_interrupted_catalog_keeps_the_old_one_and_leaves_no_temporary_files(
+    lake_copy: Path,
+) -> None:
+    before = (lake_copy / "catalog.duckdb").read_bytes()
+    args = ("ringlake", "catalog", "--lake", str(lake_copy))
+    code, errors = _interrupt(
+        args, lambda: any(lake_copy.glob(".catalog.duckdb.*")), signal.SIGTERM
+    )
+    assert code == 143 and len(errors) == 1 and "interrupted (SIGTERM)" in errors[0], errors
+    assert _leftovers(lake_copy) == []
+    assert (lake_copy / "catalog.duckdb").read_bytes() == before
+    run_cli(*args)
+
+
+def test_an_interrupted_report_and_replay_are_one_line_and_leave_nothing_partial(
+    lake_copy: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "reports"
+    args = ("ringlake", "report", "--lake", str(lake_copy), "--out", str(out))
+    code, errors = _interrupt(args, lambda: (out / "smoke" / "figures").is_dir(), signal.SIGINT)
+    assert code == 130 and len(errors) == 1 and "interrupted (SIGINT)" in errors[0], errors
+    assert _leftovers(out) == []
+    replay = tmp_path / "replay.rrd"
+    args = ("ringlake", "replay", "--lake", str(lake_copy), "--out", str(replay))
+    partial = replay.with_name(replay.name + ".partial")
+    code, errors = _interrupt(args, partial.exists, signal.SIGTERM)
+    assert code == 143 and len(errors) == 1 and "interrupted (SIGTERM)" in errors[0], errors
+    assert not replay.exists() and _leftovers(tmp_path) == []
+    run_cli(*args)
+    assert replay.stat().st_size > 0

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from lake.catalog import connect
-from lake.cli import OneLineParser
+from lake.cli import OneLineParser, interruptible
 from lake.schema import PHASES, lake_root
 
 
@@ -118,6 +118,7 @@ def cmd_columns(args: argparse.Namespace) -> int:
     return 0
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)

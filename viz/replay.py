@@ -18,6 +18,7 @@ black series, and the legend names each colour.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -510,32 +511,40 @@ def write_replay(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(out.name + ".partial")
-    rec = rr.RecordingStream(APP_ID, recording_id=key.slug(), send_properties=False)
-    rec.save(partial, default_blueprint=blueprint(q_vehicle))
-    rec.send_recording_name(str(key))
-    _log_ring(rec, lanes)
-    vehicles = _send_vehicles(rec, steps, qv)
-    lane_changes = _send_lane_changes(rec, steps)
-    members = platoon_members(con, key)
-    if isinstance(members, Missing):
-        pending.append(members)
-    else:
-        _send_platoons(rec, steps, members)
-    _send_speeds(rec, con, key)
-    pending += _send_organisation(rec, con, key)
-    if qv is not None:
-        _send_q_values(rec, steps, lanes, qv)
-    rec.log(
-        "legend",
-        rr.TextDocument(
-            _legend(key, vehicles, lane_changes, pending, qv, q_vehicle),
-            media_type=rr.MediaType.MARKDOWN,
-        ),
-        static=True,
-    )
-    rec.flush()
-    rec.disconnect()  # closes the file sink, which writes the footer
-    os.replace(partial, out)
+    rec = None
+    try:  # an interruption leaves no partial recording
+        rec = rr.RecordingStream(APP_ID, recording_id=key.slug(), send_properties=False)
+        rec.save(partial, default_blueprint=blueprint(q_vehicle))
+        rec.send_recording_name(str(key))
+        _log_ring(rec, lanes)
+        vehicles = _send_vehicles(rec, steps, qv)
+        lane_changes = _send_lane_changes(rec, steps)
+        members = platoon_members(con, key)
+        if isinstance(members, Missing):
+            pending.append(members)
+        else:
+            _send_platoons(rec, steps, members)
+        _send_speeds(rec, con, key)
+        pending += _send_organisation(rec, con, key)
+        if qv is not None:
+            _send_q_values(rec, steps, lanes, qv)
+        rec.log(
+            "legend",
+            rr.TextDocument(
+                _legend(key, vehicles, lane_changes, pending, qv, q_vehicle),
+                media_type=rr.MediaType.MARKDOWN,
+            ),
+            static=True,
+        )
+        rec.flush()
+        rec.disconnect()  # closes the file sink, which writes the footer
+        os.replace(partial, out)
+    except BaseException:
+        if rec is not None:
+            with contextlib.suppress(Exception):
+                rec.disconnect()
+        partial.unlink(missing_ok=True)
+        raise
     t = steps["t"]
     return ReplaySummary(
         out,

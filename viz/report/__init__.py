@@ -100,11 +100,16 @@ class Report:
 
 
 def _write(path: Path, text: str | bytes) -> Path:
-    """Write a file whole, by rename: a reader never sees half of it."""
+    """Write a file whole, by rename: a reader never sees half of it, and an interruption
+    leaves no temporary file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
-    partial.write_bytes(text.encode() if isinstance(text, str) else text)
-    os.replace(partial, path)
+    try:
+        partial.write_bytes(text.encode() if isinstance(text, str) else text)
+        os.replace(partial, path)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
     return path
 
 
