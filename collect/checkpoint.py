@@ -6,24 +6,70 @@ count, and the number of transitions each of those episodes stored (what a resum
 the replay buffer back from the lake). About 1.5 MB with the paper's network; the buffer itself
 is not in it. One is written after every training episode, before that episode's commit, and
 the latest two are kept: a kill between the two leaves the one the resume needs.
+
+Beside each, `episode-NNNNN.pt.sha256` holds its SHA-256, published before the checkpoint
+itself; every load checks it. A damaged checkpoint (truncated, a flipped byte) raises
+`CheckpointDamaged`, one line naming the file; the training then resumes from an older sound
+checkpoint (or from none, at episode 0), playing the committed rounds after it again, which
+must hash as the lake's and rewrite the damaged checkpoint (`collect.train.train_scenario`).
+A checkpoint written before digests existed loads unchecked but for torch's own errors.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
 from pathlib import Path
 
 import torch
 
 from collect.dqn import Learner
 from lake.layout import checkpoint_dir, checkpoint_path, is_temp, parse_checkpoint
-from lake.publish import publish
-from lake.writer import is_committed
+from lake.publish import publish, publish_text
+from lake.writer import file_sha256, is_committed
 
 KEEP_CHECKPOINTS = 2
 
 
 class CheckpointError(RuntimeError):
-    """A checkpoint a training or evaluation needs is missing."""
+    """A checkpoint a training or evaluation needs is missing or damaged."""
+
+
+class CheckpointDamaged(CheckpointError):
+    """A checkpoint whose bytes differ from its SHA-256, or that torch cannot read."""
+
+
+def digest_path(path: Path) -> Path:
+    """The file beside a checkpoint that holds its SHA-256."""
+    return path.with_name(path.name + ".sha256")
+
+
+def read_checkpoint(path: Path) -> dict:
+    """A checkpoint's state, its SHA-256 checked; CheckpointDamaged names the file."""
+    data = path.read_bytes()
+    digest = digest_path(path)
+    name = "/".join(path.parts[-4:])  # run=/scenario=/[fleet=/]episode-NNNNN.pt: enough to find it
+    if digest.exists():
+        expected = digest.read_text().strip()
+        if hashlib.sha256(data).hexdigest() != expected:
+            raise CheckpointDamaged(
+                f"checkpoint {name}: damaged ({len(data)} bytes whose SHA-256 differs from "
+                f"{digest.name})"
+            )
+    try:
+        return torch.load(io.BytesIO(data), weights_only=False)
+    except Exception as e:  # noqa: BLE001 - whatever torch says, the file is unreadable
+        reason = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise CheckpointDamaged(f"checkpoint {name}: unreadable ({reason})") from None
+
+
+def is_sound(path: Path) -> bool:
+    """Whether the checkpoint at `path` exists and loads with its SHA-256."""
+    try:
+        read_checkpoint(path)
+    except (OSError, CheckpointDamaged):
+        return False
+    return True
 
 
 def checkpoints(
@@ -49,10 +95,20 @@ def save_checkpoint(
     path = checkpoint_path(lake, run, scenario, trained, fleet)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = learner.state_dict() | {"trained": trained, "stored": list(stored)}
-    publish(path, lambda temp: torch.save(state, temp))
+
+    def write(temp: Path) -> None:  # the digest is published first: a checkpoint always has one
+        torch.save(state, temp)
+        publish_text(digest_path(path), file_sha256(temp) + "\n")
+
+    publish(path, write)
     for _, old in checkpoints(lake, run, scenario, fleet)[:-KEEP_CHECKPOINTS]:
-        old.unlink()
+        _remove(old)
     return path
+
+
+def _remove(path: Path) -> None:
+    path.unlink(missing_ok=True)
+    digest_path(path).unlink(missing_ok=True)
 
 
 def load_checkpoint(
@@ -66,7 +122,7 @@ def load_checkpoint(
             f"{whose}: {trained} training episodes are committed but their checkpoint "
             f"{path.name} is missing; the training cannot resume"
         )
-    state = torch.load(path, weights_only=False)
+    state = read_checkpoint(path)
     learner.load_state_dict(state)
     return state["stored"]
 
@@ -77,7 +133,7 @@ def remove_checkpoints_after(
     """Remove checkpoints of episodes that were never committed, and unpublished temp files."""
     for done, path in checkpoints(lake, run, scenario, fleet):
         if done > trained:
-            path.unlink()
+            _remove(path)
     folder = checkpoint_dir(lake, run, scenario, fleet)
     for temp in (p for p in folder.glob("*") if is_temp(p)) if folder.exists() else ():
         temp.unlink(missing_ok=True)
@@ -108,4 +164,4 @@ def load_named_checkpoint(lake: Path, name: str, learner: Learner) -> None:
     path = Path(lake) / name
     if not path.exists():
         raise CheckpointError(f"checkpoint {name}: missing from the lake")
-    learner.load_state_dict(torch.load(path, weights_only=False))
+    learner.load_state_dict(read_checkpoint(path))

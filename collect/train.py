@@ -43,6 +43,7 @@ the same steps as the others, in declaration order, from the same generator.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -51,9 +52,12 @@ import numpy as np
 import torch
 
 from collect.checkpoint import (
+    CheckpointDamaged,
+    checkpoints,
     final_checkpoint,
     load_checkpoint,
     load_named_checkpoint,
+    read_checkpoint,
     remove_checkpoints_after,
     save_checkpoint,
 )
@@ -73,6 +77,7 @@ from collect.profile import Dqn, Profile
 from collect.seeds import eval_seed, learner_rng, network_seed, seed_episode, train_seed
 from collect.vector import Envs, open_envs
 from lake import read
+from lake.layout import checkpoint_path
 from lake.schema import COMPARATOR_PHASES
 from lake.writer import is_committed
 
@@ -152,9 +157,11 @@ def train_scenario(
     start = 0
     while start < n and is_committed(lake, run, "train", scenario, start):
         start += 1
+    if start < n:
+        start -= start % k  # a round is the unit of resume: one cut short is played again
+    start = sound_start(lake, run, scenario, start, [net.key for net in nets])
     if start == n:
         return [None] * n
-    start -= start % k  # a round is the unit of resume: one cut short is played again
     results: list[dict[str, Any] | None] = [None] * start
     envs = open_envs(profile, scenario, "train", lake, run, k, envs_on, progress, progress_queue)
     with envs:
@@ -170,6 +177,35 @@ def train_scenario(
             for e in episodes if progress is not None else ():
                 progress(e, None)
     return results
+
+
+def sound_start(lake: Path, run: str, scenario: str, start: int, keys: list) -> int:
+    """The latest number of trained episodes, at most `start`, from which the training can
+    resume: every network's checkpoint there is sound (0 needs none). A damaged or missing
+    checkpoint is one line on stderr; the rounds after the older one are played again (their
+    committed episodes must hash as the lake's) and rewrite it."""
+    older = {t for t, _ in checkpoints(lake, run, scenario, keys[0]) if t < start}
+    for t in sorted(older | {start}, reverse=True):
+        if t == 0:
+            return 0
+        problems = []
+        for key in keys:
+            path = checkpoint_path(lake, run, scenario, t, key)
+            try:
+                read_checkpoint(path)
+            except FileNotFoundError:
+                problems.append(f"checkpoint {path.name} of {scenario} is missing")
+            except CheckpointDamaged as e:
+                problems.append(str(e))
+        if not problems:
+            return t
+        print(
+            f"note: train {scenario}: {'; '.join(problems)}; resuming from an older checkpoint: "
+            "the committed episodes after it are played again, checked against the lake",
+            file=sys.stderr,
+            flush=True,
+        )
+    return 0
 
 
 def train_round(

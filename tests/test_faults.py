@@ -16,8 +16,10 @@ import pytest
 from conftest import run_cli
 from test_lake_faults import _hashes, _popen, _tree
 
+from lake import delta
 from lake.check import check_lake
 from lake.layout import TABLES
+from lake.writer import retract_episode
 
 
 @pytest.fixture
@@ -213,3 +215,61 @@ def test_an_interrupted_report_and_replay_are_one_line_and_leave_nothing_partial
     assert not replay.exists() and _leftovers(tmp_path) == []
     run_cli(*args)
     assert replay.stat().st_size > 0
+
+
+# --- 4. a damaged checkpoint ---------------------------------------------------------------------
+
+
+def test_a_truncated_or_altered_checkpoint_is_named_in_one_line(
+    smoke_lake: Path, tmp_path: Path
+) -> None:
+    from collect.checkpoint import CheckpointDamaged, digest_path, read_checkpoint
+
+    original = smoke_lake / "checkpoints/run=smoke/scenario=d25_av50/episode-00003.pt"
+    assert read_checkpoint(original)["trained"] == 3
+    for name, damage in (("truncated", lambda b: b[: len(b) // 2]), ("flipped", _flip)):
+        folder = tmp_path / name / "run=smoke" / "scenario=d25_av50"
+        folder.mkdir(parents=True)
+        path = folder / original.name
+        path.write_bytes(damage(original.read_bytes()))
+        shutil.copy(digest_path(original), digest_path(path))
+        with pytest.raises(CheckpointDamaged) as caught:
+            read_checkpoint(path)
+        message = str(caught.value)
+        assert "\n" not in message and "scenario=d25_av50/episode-00003.pt: damaged" in message
+
+
+def _flip(data: bytes) -> bytes:
+    """One byte changed in the middle of the file (inside a tensor's storage)."""
+    i = len(data) // 2
+    return data[:i] + bytes([data[i] ^ 0x40]) + data[i + 1 :]
+
+
+def test_a_damaged_final_checkpoint_is_rebuilt_from_the_lake_to_the_same_hashes(
+    smoke_lake: Path, lake_copy: Path
+) -> None:
+    """The evaluation needs the final checkpoint: the training resumes from the older one,
+    plays its last committed episode again (checked against the lake), rewrites the checkpoint,
+    and the evaluation gives the hashes of the uninterrupted run."""
+    import torch
+
+    from collect.checkpoint import read_checkpoint
+
+    final = lake_copy / "checkpoints/run=smoke/scenario=d25_av50/episode-00003.pt"
+    final.write_bytes(_flip(final.read_bytes()))
+    for f in delta.committed_files(lake_copy, "episodes"):
+        if f.phase == "eval" and f.scenario == "d25_av50":
+            assert retract_episode(lake_copy, f.run, f.phase, f.scenario, f.episode)
+    args = ("collect", "run", "--profile", "smoke", "--lake", str(lake_copy), "--workers", "1")
+    done = run_cli(*args, "--phases", "train,eval", "--scenarios", "d25_av50")
+    notes = [e for e in done.stderr.splitlines() if e.startswith("note: ")]
+    assert len(notes) == 1 and "episode-00003.pt: damaged" in notes[0], done.stderr
+    assert "2 episode(s) written, 3 already committed" in done.stdout, done.stdout
+    assert _hashes(lake_copy, ("train", "eval")) == _hashes(smoke_lake, ("train", "eval"))
+    # rewritten, sound, with the uninterrupted run's networks (torch names the archive after
+    # its temporary file, so the bytes themselves differ)
+    rebuilt = read_checkpoint(final)
+    uninterrupted = read_checkpoint(smoke_lake / final.relative_to(lake_copy))
+    for part in ("online", "target"):
+        for name, tensor in uninterrupted[part].items():
+            assert torch.equal(rebuilt[part][name], tensor), (part, name)

@@ -63,6 +63,7 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
     """Rebuild every DQN decision's state of the episode `key` and run the checkpoint on it."""
     import torch
 
+    from collect.checkpoint import CheckpointDamaged, read_checkpoint
     from collect.dqn import q_network
     from collect.mdp import build_states
     from collect.profile import profile_from_dict
@@ -80,7 +81,11 @@ def q_values(con: duckdb.DuckDBPyConnection, key, lake: Path, checkpoint: str) -
     cfg, lanes, ring_m = profile.control, profile.ring.lanes, profile.ring.length_m
     torch.set_num_threads(profile.dqn.torch_threads)  # as collection ran: small batches, one thread
     network = q_network(profile.dqn, cfg.state_size)
-    network.load_state_dict(torch.load(path, weights_only=False)["online"])
+    try:
+        state = read_checkpoint(path)  # its SHA-256 checked
+    except CheckpointDamaged as e:
+        return Missing("episodes.checkpoint", str(e))
+    network.load_state_dict(state["online"])
     network.eval()
 
     rows = con.execute(
