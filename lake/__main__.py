@@ -19,6 +19,7 @@ from lake.catalog import (
 )
 from lake.check import check_lake
 from lake.cli import OneLineParser, interruptible
+from lake.delta import LogError
 from lake.layout import lake_root
 
 SHELL_HELP = """\
@@ -159,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
             path = build_catalog(lake, as_of=args.as_of)
         except LakeError as e:
             return _error(str(e))
+        except LogError as e:
+            return _error(f"{e}; the catalog was not rebuilt, the lake is untouched", 1)
         except (OSError, duckdb.Error) as e:
             reason = e.strerror if isinstance(e, OSError) else _first_line(e)
             return _error(f"{lake}: the catalog cannot be written ({reason})", 1)

@@ -40,6 +40,7 @@ class CheckReport:
     episodes: int = 0
     rows: int = 0
     lake: bool = True  # False: nothing of a lake at the path
+    unread: set[str] = field(default_factory=set)  # tables whose log does not read
 
     @property
     def ok(self) -> bool:
@@ -58,13 +59,19 @@ def _check_table(lake: Path, table: str, report: CheckReport, hashes: bool) -> l
         log = delta.read_log(lake, table)
     except delta.LogError as e:
         report.problems.append(str(e))
+        report.unread.add(table)
         return []
     try:
         current = delta.files(delta.open_table(lake, table))
+    except delta.LogError as e:  # names the file (a missing or damaged checkpoint)
+        report.problems.append(str(e))
+        report.unread.add(table)
+        return []
     except Exception as e:  # noqa: BLE001 - any error of delta-rs reading the log is a problem
         report.problems.append(
             f"{table}/{DELTA_LOG}: the Delta table does not load ({_first_line(e)})"
         )
+        report.unread.add(table)
         return []
     named: dict[str, int] = {}
     recorded: dict[str, str] = {}
@@ -130,7 +137,9 @@ def check_lake(lake: Path, hashes: bool = False) -> CheckReport:
             continue
         sound[table] = {(f.key, f.token): f for f in _check_table(lake, table, report, hashes)}
     committed_keys = set()
-    for (key, token), record_file in sorted(sound[COMMIT_TABLE].items()):
+    # a log that does not read is the one problem: the records cannot be matched with files
+    records = sorted(sound[COMMIT_TABLE].items()) if not report.unread else []
+    for (key, token), record_file in records:
         committed_keys.add((key, token))
         name = f"{COMMIT_TABLE}/{record_file.rel}"
         try:
@@ -158,7 +167,7 @@ def check_lake(lake: Path, hashes: bool = False) -> CheckReport:
             report.problems.append(f"steps/{steps.rel}: content differs from its steps_sha256")
         report.episodes += 1
         report.rows += rows
-    for table in ("steps", "vehicles"):
+    for table in ("steps", "vehicles") if not report.unread else ():
         for (key, token), f in sorted(sound[table].items()):
             if (key, token) not in committed_keys:
                 report.notes.append(

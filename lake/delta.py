@@ -108,15 +108,47 @@ def ensure_table(lake: Path, table: str) -> None:
 def open_table(lake: Path, table: str, version: int | None = None) -> DeltaTable:
     """The table at `version` (else its latest version); latest ones are cached per process."""
     uri = table_uri(lake, table)
-    if version is not None:
-        return DeltaTable(uri, version=version)
     key = (str(table_dir(lake, table).resolve()), table)
-    dt = _OPEN.get(key)
-    if dt is None:
-        dt = _OPEN[key] = DeltaTable(uri)
-    else:
-        dt.update_incremental()
-    return dt
+    try:
+        if version is not None:
+            return DeltaTable(uri, version=version)
+        dt = _OPEN.get(key)
+        if dt is None:
+            dt = _OPEN[key] = DeltaTable(uri)
+        else:
+            dt.update_incremental()
+        return dt
+    except (DeltaError, OSError) as e:
+        _OPEN.pop(key, None)
+        raise diagnose(lake, table, e) from None
+
+
+def diagnose(lake: Path, table: str, error: BaseException) -> LogError:
+    """What in the table's log made delta-rs fail, as one line naming the table and the file:
+    a commit that does not parse, a checkpoint `_last_checkpoint` names that is missing or
+    unreadable, else delta-rs' own first line."""
+    try:
+        read_log(lake, table)
+    except LogError as found:
+        return found
+    folder = delta_log_dir(lake, table)
+    last = folder / "_last_checkpoint"
+    if last.exists():
+        try:
+            version = int(json.loads(last.read_text())["version"])
+        except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+            return LogError(f"{table}/{DELTA_LOG}/_last_checkpoint: unreadable")
+        checkpoint = folder / f"{version:020d}.checkpoint.parquet"
+        if not checkpoint.exists():
+            return LogError(
+                f"{table}/{DELTA_LOG}/{checkpoint.name}: missing (named by _last_checkpoint)"
+            )
+        try:
+            pq.read_metadata(checkpoint)
+        except Exception as e:  # noqa: BLE001 - whatever pyarrow says, the file is damaged
+            return LogError(f"{table}/{DELTA_LOG}/{checkpoint.name}: unreadable checkpoint ({e})")
+    reason = (str(error).strip().splitlines() or [type(error).__name__])[0]
+    return LogError(f"{table}/{DELTA_LOG}: the Delta log does not load ({reason})")
 
 
 def files(dt: DeltaTable) -> list[DataFile]:

@@ -21,6 +21,7 @@ import queries.__main__
 import viz.__main__
 from lake.catalog import LakeError, build_catalog
 from lake.cli import INTERRUPTED, OneLineParser, interruptible
+from lake.delta import LogError
 from lake.schema import lake_root
 from queries.install import install
 
@@ -53,6 +54,9 @@ def catalog(lake: str | None, as_of: int | None = None) -> int:
     except LakeError as e:
         print(f"error: {e}", file=sys.stderr)
         return USAGE_ERROR
+    except LogError as e:
+        print(f"error: {e}; the catalog was not rebuilt, the lake is untouched", file=sys.stderr)
+        return 1
     except (OSError, duckdb.Error) as e:
         reason = e.strerror if isinstance(e, OSError) else str(e).strip().splitlines()[0]
         print(

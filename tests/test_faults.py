@@ -273,3 +273,43 @@ def test_a_damaged_final_checkpoint_is_rebuilt_from_the_lake_to_the_same_hashes(
     for part in ("online", "target"):
         for name, tensor in uninterrupted[part].items():
             assert torch.equal(rebuilt[part][name], tensor), (part, name)
+
+
+# --- 5. a damaged Delta log ----------------------------------------------------------------------
+
+
+def _truncate(lake: Path) -> str:
+    path = lake / "episodes/_delta_log/00000000000000000001.json"
+    path.write_bytes(path.read_bytes()[:100])
+    return "episodes/_delta_log/00000000000000000001.json"
+
+
+def _invalid(lake: Path) -> str:
+    path = lake / "steps/_delta_log/00000000000000000002.json"
+    path.write_text('{"add": ["not", "an", "action"]}\n')
+    return "steps/_delta_log/00000000000000000002.json"
+
+
+def _missing_checkpoint(lake: Path) -> str:
+    delta.open_table(lake, "vehicles").create_checkpoint()
+    (checkpoint,) = (lake / "vehicles/_delta_log").glob("*.checkpoint.parquet")
+    checkpoint.unlink()
+    delta._OPEN.clear()  # this process opened it: forget it, as a new process would
+    return f"vehicles/_delta_log/{checkpoint.name}"
+
+
+@pytest.mark.parametrize("damage", [_truncate, _invalid, _missing_checkpoint])
+def test_a_damaged_delta_log_is_one_line_naming_the_table_and_file(lake_copy: Path, damage) -> None:
+    named = damage(lake_copy)
+    before = _tree(lake_copy)
+    for command in ("catalog", "check"):
+        result = run_cli("ringlake", command, "--lake", str(lake_copy), check=False)
+        assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+        lines = (result.stdout + result.stderr).strip().splitlines()
+        if command == "catalog":
+            (line,) = lines
+        else:
+            (line, verdict) = lines  # the one problem and the verdict: no false notes
+            assert verdict.endswith("1 problem(s)"), lines
+        assert named in line, lines
+    assert _tree(lake_copy) == before
