@@ -25,7 +25,14 @@ from lake.cli import OneLineParser, interrupt_code, interruptible
 from lake.layout import check_lake_path
 from lake.lock import RunLock, RunLocked
 from lake.schema import NETWORK_FILE, PHASES, lake_root
-from lake.writer import prepare_run, run_bytes, write_run
+from lake.writer import (
+    check_resumable,
+    committed_episodes,
+    committed_rows,
+    prepare_run,
+    run_bytes,
+    write_run,
+)
 
 
 def _csv(value: str | None, option: str) -> tuple[str, ...] | None:
@@ -72,6 +79,10 @@ def run_command(args: argparse.Namespace) -> int:
         executor = make_executor(args.executor, args.workers, args.address)
     except ExecutorError as e:
         return _usage_error(str(e))
+    try:  # before the lock (whose file names its holder): a refusal changes no file
+        check_resumable(lake, run, profile.to_dict())
+    except ValueError as e:
+        return _usage_error(str(e))
     try:  # before anything is written: a second writer of the run stops here, in one line
         lock = RunLock(lake, run).acquire()
     except RunLocked as e:
@@ -111,6 +122,8 @@ def _collect(profile, selected, scenarios, phases, run: str, lake: Path, executo
             f"resume: removed {cleanup.removed_files} file(s) no commit names, withdrew "
             f"{cleanup.withdrawn} file(s) of interrupted episodes"
         )
+    planned = {(run, job.phase, job.scenario, e) for job in jobs for e in job.episodes}
+    before = committed_episodes(lake, run) & planned
     t0 = time.perf_counter()
     try:
         summary = run_sweep(profile, lake, run, jobs, executor)
@@ -128,9 +141,12 @@ def _collect(profile, selected, scenarios, phases, run: str, lake: Path, executo
         print(f"failed: {failure}", file=sys.stderr)
     wall = time.perf_counter() - t0
     size = run_bytes(lake, run)
+    # the end line counts what the lake holds, not what the jobs that finished reported: a job
+    # that failed part way (a full disk) committed its first episodes
+    written = committed_rows(lake, run, planned - before)
     print(
-        f"done: {summary.episodes} episode(s) written, {summary.skipped} already committed, "
-        f"{summary.rows:,} rows, {size / 1e6:.1f} MB in run {run!r}, {wall:.1f} s wall; "
+        f"done: {len(written)} episode(s) written, {len(before)} already committed, "
+        f"{sum(written.values()):,} rows, {size / 1e6:.1f} MB in run {run!r}, {wall:.1f} s wall; "
         f"lake {lake.resolve()}"
     )
     print(executor.describe())

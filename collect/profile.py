@@ -28,6 +28,10 @@ class ProfileError(ValueError):
     """A profile that cannot be used; the message is one line naming the key and what is allowed."""
 
 
+SUMO_MAX_SEED = 2**31 - 1
+MAX_SEED = SUMO_MAX_SEED - 1_000_000 - 100_000  # the evaluation seeds' offset, the most episodes
+
+
 def _range(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> dict:
     return {"range": (lo, hi, lo_open, hi_open)}
 
@@ -36,7 +40,8 @@ def _range(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -
 class Ring:
     length_m: float = field(default=1000.0, metadata=_range(100.0, 100_000.0))
     lanes: int = field(default=3, metadata=_range(1, 8))
-    sections: int = field(default=4, metadata=_range(1, 100))
+    # a ring of one edge has no junction to close it (netconvert refuses it)
+    sections: int = field(default=4, metadata=_range(2, 100))
     speed_limit_mps: float = field(default=40.0, metadata=_range(1.0, 100.0))
 
 
@@ -188,7 +193,9 @@ class Profile:
     name: str
     scenarios: tuple[str, ...]
     description: str = ""
-    seed: int = field(default=20_250_000, metadata=_range(0, 2**31 - 1))
+    # every episode's seed (up to seed + 1_000_000 + 100_000 evaluation episodes,
+    # `collect.seeds`) stays within SUMO's --seed range, 0 to 2**31 - 1
+    seed: int = field(default=20_250_000, metadata=_range(0, MAX_SEED))
     phases: tuple[str, ...] = field(default=("baseline",), metadata={"choices": PHASES})
     ring: Ring = Ring()
     vehicles: Vehicles = Vehicles()
@@ -455,8 +462,17 @@ def load_profile(spec: str | Path) -> Profile:
             )
     if not path.exists():
         raise ProfileError(f"profile {str(spec)!r}: file not found")
+    if path.is_dir():
+        raise ProfileError(f"profile {str(spec)!r}: a directory; allowed: a TOML file")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise ProfileError(
+            f"profile {path.name}: byte {e.object[e.start]:#04x} at offset {e.start} is not "
+            "UTF-8; allowed: a UTF-8 text file (TOML's encoding)"
+        ) from None
+    except OSError as e:
+        raise ProfileError(f"profile {str(spec)!r}: cannot be read ({e.strerror or e})") from None
     except tomllib.TOMLDecodeError as e:
         raise ProfileError(f"profile {path.name}: not valid TOML ({e})") from None
     try:

@@ -187,7 +187,16 @@ def connect(lake: Path, read_only: bool = True, sandbox: bool = False) -> duckdb
     path = catalog_path(lake)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no catalog; run `python -m lake catalog --lake {lake}`")
-    con = duckdb.connect(str(path), read_only=read_only)
+    if read_only:
+        # attached to a fresh in-memory database rather than opened: DuckDB shares one open
+        # database per path within a process, so a second connect() after a rebuild, while the
+        # first is open, would see the old catalog. Attached, each connection reads the file as
+        # it is when it connects (under the name `catalog`, the one the file would give).
+        con = duckdb.connect(":memory:")
+        con.execute(f"attach {_quote(str(path))} as catalog (read_only)")
+        con.execute("use catalog")
+    else:
+        con = duckdb.connect(str(path))
     _configure(con, lake)
     if sandbox:
         root = str(lake.resolve())

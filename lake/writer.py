@@ -167,6 +167,20 @@ def episode_record(lake: Path, run: str, phase: str, scenario: str, episode: int
     return pq.read_table(found["episodes"]).to_pylist()[0] if found else None
 
 
+def committed_episodes(lake: Path, run: str) -> set[tuple[str, str, str, int]]:
+    """(run, phase, scenario, episode) of every committed episode of `run`."""
+    return {f.key for f in delta.committed_files(lake, "episodes") if f.run == run}
+
+
+def committed_rows(lake: Path, run: str, keys: set) -> dict[tuple[str, str, str, int], int]:
+    """The steps rows of the committed episodes of `run` among `keys`, from their records."""
+    return {
+        f.key: pq.read_table(f.path(lake, "episodes"), columns=["rows"])["rows"][0].as_py()
+        for f in delta.committed_files(lake, "episodes")
+        if f.run == run and f.key in keys
+    }
+
+
 class EpisodeWriter:
     """Streams one episode's steps and commits the episode atomically, exactly once.
 
@@ -340,6 +354,21 @@ def code_version(root: Path = CHECKOUT) -> str:
         return "unknown"
 
 
+def check_resumable(lake: Path, run: str, profile: dict[str, Any]) -> dict[str, Any] | None:
+    """The run's record if the run exists with this profile, None if it does not exist yet;
+    ValueError if it was collected with another profile. Reads only."""
+    path = run_json_path(lake, run)
+    if not path.exists():
+        return None
+    existing = json.loads(path.read_text())
+    if existing["profile"] != json.loads(json.dumps(profile)):  # tuples read back as lists
+        raise ValueError(
+            f"run {run!r} in {lake} was collected with a different profile; "
+            "pass another --run NAME or use a new lake"
+        )
+    return existing
+
+
 def write_run(
     lake: Path, run: str, profile: dict[str, Any], files: dict[str, bytes] | None = None
 ) -> dict[str, Any]:
@@ -350,18 +379,13 @@ def write_run(
     raises ValueError otherwise.
     """
     path = run_json_path(lake, run)
+    existing = check_resumable(lake, run, profile)  # before anything is written
     path.parent.mkdir(parents=True, exist_ok=True)
     for name, content in (files or {}).items():
         publish_bytes(path.parent / name, content, replace=False)
-    profile = json.loads(json.dumps(profile))  # as it reads back: tuples become lists
-    if path.exists():
-        existing = json.loads(path.read_text())
-        if existing["profile"] != profile:
-            raise ValueError(
-                f"run {run!r} in {lake} was collected with a different profile; "
-                "pass another --run NAME or use a new lake"
-            )
+    if existing is not None:
         return existing
+    profile = json.loads(json.dumps(profile))  # as it reads back: tuples become lists
     record = {
         "run": run,
         "profile": profile,

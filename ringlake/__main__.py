@@ -22,6 +22,7 @@ import viz.__main__
 from lake.catalog import LakeError, build_catalog
 from lake.cli import INTERRUPTED, OneLineParser, interruptible
 from lake.delta import LogError
+from lake.layout import COMMIT_TABLE, delta_log_dir
 from lake.schema import lake_root
 from queries.install import install
 
@@ -43,6 +44,12 @@ def _lake_of(argv: list[str]) -> str | None:
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--lake")
     return parser.parse_known_args(argv)[0].lake
+
+
+def _commits(lake: str | None) -> list[str]:
+    """The commits of the lake's episodes table (its log's file names): what a collection adds."""
+    folder = delta_log_dir(lake_root(lake), COMMIT_TABLE)
+    return sorted(p.name for p in folder.glob("*.json")) if folder.is_dir() else []
 
 
 def catalog(lake: str | None, as_of: int | None = None) -> int:
@@ -82,9 +89,13 @@ def main(argv: list[str] | None = None) -> int:
         return USAGE_ERROR
     command, rest = argv[0], argv[1:]
     if command == "collect":
+        before = _commits(_lake_of(rest))
         code = collect.__main__.main(["run", *rest]) or 0
-        # a usage error wrote nothing; an interrupted collection is resumed, not catalogued
+        # a usage error wrote nothing; an interrupted collection is resumed, not catalogued;
+        # a refused or failed one that committed nothing (a held lock) leaves the catalog as it was
         if code == USAGE_ERROR or code in INTERRUPTED.values():
+            return code
+        if code != 0 and _commits(_lake_of(rest)) == before:
             return code
         return catalog(_lake_of(rest)) or code
     if command == "catalog":

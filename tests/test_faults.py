@@ -313,3 +313,138 @@ def test_a_damaged_delta_log_is_one_line_naming_the_table_and_file(lake_copy: Pa
             assert verdict.endswith("1 problem(s)"), lines
         assert named in line, lines
     assert _tree(lake_copy) == before
+
+
+# --- 7. bad profiles -----------------------------------------------------------------------------
+
+BAD_PROFILES = {
+    "latin-1": (b'name = "x"\ndescription = "caf\xe9"\nscenarios = ["d25_av50"]\n', "UTF-8"),
+    "one section": (
+        b'name = "x"\nscenarios = ["d25_av50"]\n[ring]\nsections = 1\n',
+        "ring.sections",
+    ),
+    "largest seed": (b'name = "x"\nscenarios = ["d25_av50"]\nseed = 2147483647\n', "seed = "),
+    "episode shorter than loading": (
+        b'name = "x"\nscenarios = ["d25_av50"]\n[sim]\nsim_s = 50.0\n',
+        "sim.loading_s",
+    ),
+    "training shorter than loading": (
+        b'name = "x"\nscenarios = ["d25_av50"]\n[train]\nsim_s = 50.0\n',
+        "train.sim_s",
+    ),
+    "shorter than one step": (
+        b'name = "x"\nscenarios = ["d25_av50"]\n[sim]\nsim_s = 1.0\nstep_s = 2.0\n'
+        b"loading_s = 0.0\n",
+        "sim.sim_s",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", [*BAD_PROFILES, "a directory"])
+def test_a_bad_profile_is_one_line_naming_the_key_exit_2_and_nothing_written(
+    tmp_path: Path, case: str
+) -> None:
+    profile = tmp_path / "profiles" / "bad.toml"
+    if case == "a directory":
+        profile.mkdir(parents=True)
+        key = "a directory"
+    else:
+        profile.parent.mkdir()
+        text, key = BAD_PROFILES[case]
+        profile.write_bytes(text)
+    lake = tmp_path / "lake"
+    result = run_cli(
+        "ringlake", "collect", "--profile", str(profile), "--lake", str(lake), check=False
+    )
+    assert result.returncode == 2, result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert key in line and ("must be" in line or "allowed" in line), line
+    assert not lake.exists()
+
+
+def test_the_largest_seed_keeps_every_episode_seed_in_sumos_range() -> None:
+    from collect.profile import MAX_SEED, SUMO_MAX_SEED, Profile
+    from collect.seeds import eval_seed
+
+    profile = Profile(name="x", scenarios=("d25_av50",), seed=MAX_SEED)
+    assert eval_seed(profile, 100_000 - 1) <= SUMO_MAX_SEED
+
+
+# --- 8. a refused collection changes nothing -----------------------------------------------------
+
+
+def test_a_refused_collection_leaves_every_file_as_it_was(lake_copy: Path) -> None:
+    from lake.lock import RunLock
+
+    args = ("ringlake", "collect", "--profile", "smoke", "--lake", str(lake_copy))
+    with RunLock(lake_copy, "smoke"):
+        before = _tree(lake_copy)
+        held = run_cli(*args, check=False)
+        assert held.returncode == 1 and "is being written by pid" in held.stderr, held.stderr
+        assert _tree(lake_copy) == before
+    before = _tree(lake_copy)
+    other_profile = ("--profile", "demo", "--run", "smoke")  # the run was collected with smoke
+    for refused in (("--workers", "0"), ("--phases", "nosuch"), other_profile):
+        result = run_cli(*args, *refused, check=False)
+        assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, refused
+        assert _tree(lake_copy) == before, refused
+
+
+# --- 12. the end line counts what was committed --------------------------------------------------
+
+
+def test_the_end_line_counts_the_episodes_a_failed_training_committed(
+    smoke_lake: Path, tmp_path: Path
+) -> None:
+    """The training's last checkpoint cannot be written (a folder is in the place of its
+    SHA-256): the job fails after committing its first two episodes, and the end line says two
+    were written."""
+    lake = tmp_path / "lake"
+    blocker = lake / "checkpoints/run=smoke/scenario=d25_av50/episode-00003.pt.sha256"
+    blocker.mkdir(parents=True)
+    args = ("collect", "run", "--profile", "smoke", "--lake", str(lake), "--workers", "1")
+    args += ("--phases", "train", "--scenarios", "d25_av50")
+    failed = run_cli(*args, check=False)
+    assert failed.returncode == 1 and "failed: train d25_av50" in failed.stderr, failed.stderr
+    assert "done: 2 episode(s) written, 0 already committed" in failed.stdout, failed.stdout
+    blocker.rmdir()
+    resumed = run_cli(*args)
+    assert "done: 1 episode(s) written, 2 already committed" in resumed.stdout, resumed.stdout
+    assert _hashes(lake, ("train",)) == [
+        h for h in _hashes(smoke_lake, ("train",)) if h[1] == "d25_av50"
+    ]
+
+
+# --- 9. a catalog connection after a rebuild -----------------------------------------------------
+
+
+def test_a_second_connection_after_a_rebuild_sees_the_new_catalog(tmp_path: Path) -> None:
+    """DuckDB shares one open database per path in a process: `connect` attaches the file to
+    a database of its own, so a connection opened after a rebuild sees it, while the first
+    keeps its snapshot."""
+    import pyarrow as pa
+    from test_lake_faults import ONE_RECORD, ONE_ROW, ONE_VEHICLE
+
+    from lake.catalog import build_catalog, connect
+    from lake.schema import STEPS, VEHICLES
+    from lake.writer import EpisodeWriter, write_run
+
+    lake = tmp_path / "lake"
+    write_run(lake, "r", {})
+
+    def add(e: int) -> None:
+        writer = EpisodeWriter(lake, "r", "baseline", "s", e)
+        writer.write_steps(pa.RecordBatch.from_pylist([ONE_ROW | {"episode": e}], schema=STEPS))
+        vehicles = pa.Table.from_pylist([ONE_VEHICLE | {"episode": e}], schema=VEHICLES)
+        writer.commit(vehicles, ONE_RECORD)
+
+    add(0)
+    build_catalog(lake)
+    with connect(lake) as first:
+        count = "select count(*) from episodes"
+        assert first.sql(count).fetchall() == [(1,)]
+        add(1)
+        build_catalog(lake)
+        with connect(lake) as second:
+            assert second.sql(count).fetchall() == [(2,)]
+            assert first.sql(count).fetchall() == [(1,)]  # its snapshot, as before

@@ -304,6 +304,8 @@ def test_a_full_disk_fails_cleanly_and_resumes_once_space_is_freed(
         assert not _temps(lake)  # nothing partial left
         report = check_lake(lake)
         assert report.ok, report.problems
+        # the end line counts the episodes the lake holds (issue 23, point 12)
+        assert f"done: {report.episodes} episode(s) written, 0 already committed" in full.stdout
         subprocess.run(["mount", "-o", "remount,size=64m", str(lake)], check=True)
         run_cli(*args)
         assert _hashes(lake) == _hashes(smoke_lake, ("baseline",))
