@@ -24,10 +24,18 @@ from collect.profile import (
     load_profile,
     parse_scenario,
 )
-from lake.cli import OneLineParser, usage
+from lake.cli import OneLineParser, interrupt_code, interruptible, usage
+from lake.layout import check_lake_path
 from lake.lock import RunLock, RunLocked
 from lake.schema import NETWORK_FILE, PHASES, lake_root
-from lake.writer import prepare_run, run_bytes, write_run
+from lake.writer import (
+    check_resumable,
+    committed_episodes,
+    committed_rows,
+    prepare_run,
+    run_bytes,
+    write_run,
+)
 
 
 def _csv(value: str | None, option: str) -> tuple[str, ...] | None:
@@ -70,9 +78,17 @@ def run_command(args: argparse.Namespace) -> int:
     lake = lake_root(args.lake)
     if lake.exists() and not lake.is_dir():
         return _usage_error(f"--lake {lake}: a file, not a lake folder")
+    try:
+        check_lake_path(lake)
+    except ValueError as e:
+        return _usage_error(str(e))
     try:  # before anything is written: a cluster that is not there is a usage error
         executor = make_executor(args.executor, args.workers, args.address)
     except ExecutorError as e:
+        return _usage_error(str(e))
+    try:  # before the lock (whose file names its holder): a refusal changes no file
+        check_resumable(lake, run, profile.to_dict())
+    except ValueError as e:
         return _usage_error(str(e))
     try:  # before anything is written: a second writer of the run stops here, in one line
         lock = RunLock(lake, run).acquire()
@@ -119,30 +135,38 @@ def _collect(
             f"resume: removed {cleanup.removed_files} file(s) no commit names, withdrew "
             f"{cleanup.withdrawn} file(s) of interrupted episodes"
         )
+    planned = {(run, job.phase, job.scenario, e) for job in jobs for e in job.episodes}
+    before = committed_episodes(lake, run) & planned
     t0 = time.perf_counter()
     try:
         summary = run_sweep(profile, lake, run, jobs, executor)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        if sys.stderr.isatty():
+            print(file=sys.stderr)  # below the progress bar
         print(
-            "\ninterrupted: committed episodes are kept, unfinished ones left no trace; "
+            "interrupted: committed episodes are kept, unfinished ones left no trace; "
             "run the same command again to resume",
             file=sys.stderr,
         )
-        return 130
+        return interrupt_code(e)
     # the per-job summary first: nothing after it (a full disk) can hide it
     for failure in summary.failures:
         print(f"failed: {failure}", file=sys.stderr)
     wall = time.perf_counter() - t0
     size = run_bytes(lake, run)
+    # the end line counts what the lake holds, not what the jobs that finished reported: a job
+    # that failed part way (a full disk) committed its first episodes
+    written = committed_rows(lake, run, planned - before)
     print(
-        f"done: {summary.episodes} episode(s) written, {summary.skipped} already committed, "
-        f"{summary.rows:,} rows, {size / 1e6:.1f} MB in run {run!r}, {wall:.1f} s wall; "
+        f"done: {len(written)} episode(s) written, {len(before)} already committed, "
+        f"{sum(written.values()):,} rows, {size / 1e6:.1f} MB in run {run!r}, {wall:.1f} s wall; "
         f"lake {lake.resolve()}"
     )
     print(executor.describe())
     return 1 if summary.failures else 0
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m collect", description="ringlake collection")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -18,6 +18,7 @@ loop, which sends actions and receives observations.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import traceback
 from pathlib import Path
 from typing import Any, Protocol
@@ -25,6 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from collect.env import Observation, Progress, RingEnv
+from collect.orphans import start_worker
 from lake.writer import AlreadyCommitted, EpisodeWriter, StepsHasher, episode_record
 
 
@@ -149,8 +151,10 @@ class LocalEnvs:
         return [self.slot.finish(extras[0])]
 
 
-def _serve(conn: Any, args: tuple, progress_queue: Any) -> None:
-    """An environment process: one `EnvSlot`, its methods called over `conn` until "close"."""
+def _serve(conn: Any, args: tuple, progress_queue: Any, parent: int) -> None:
+    """An environment process: one `EnvSlot`, its methods called over `conn` until "close";
+    it dies with the process that started it (`parent`), as that one dies with its driver."""
+    start_worker(parent)
     scenario, phase = args[1], args[2]
 
     def progress(episode: int, t: float | None) -> None:
@@ -200,7 +204,9 @@ class ProcessEnvs(_RemoteEnvs):
         self._conns, self._procs = [], []
         for _ in range(k):
             mine, theirs = ctx.Pipe()
-            proc = ctx.Process(target=_serve, args=(theirs, args, progress_queue), daemon=True)
+            proc = ctx.Process(
+                target=_serve, args=(theirs, args, progress_queue, os.getpid()), daemon=True
+            )
             proc.start()
             theirs.close()
             self._conns.append(mine)
@@ -210,6 +216,9 @@ class ProcessEnvs(_RemoteEnvs):
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if exc[0] is not None:  # stopped or failed: the environments stop too (and clean up)
+            for proc in self._procs:
+                proc.terminate()
         for conn in self._conns:
             try:
                 conn.send(("close", ()))

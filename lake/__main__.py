@@ -18,7 +18,8 @@ from lake.catalog import (
     connect,
 )
 from lake.check import check_lake
-from lake.cli import OneLineParser, usage
+from lake.cli import OneLineParser, interruptible, usage
+from lake.delta import LogError
 from lake.export import FORMATS, ExportError, check_output, emit
 from lake.layout import lake_root
 
@@ -128,6 +129,7 @@ def _shell(con: duckdb.DuckDBPyConnection, lake: Path) -> int:
             buffer = ""
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
     # --lake before or after the command: `python -m lake --lake L check` = `... check --lake L`
     lake_option = argparse.ArgumentParser(add_help=False)
@@ -221,6 +223,8 @@ relations of queries.""",
             path = build_catalog(lake, as_of=args.as_of)
         except LakeError as e:
             return _error(str(e))
+        except LogError as e:
+            return _error(f"{e}; the catalog was not rebuilt, the lake is untouched", 1)
         except (OSError, duckdb.Error) as e:
             reason = e.strerror if isinstance(e, OSError) else _first_line(e)
             return _error(f"{lake}: the catalog cannot be written ({reason})", 1)

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from lake.cli import OneLineParser, usage
+from lake.cli import OneLineParser, interruptible, usage
 from queries import paper
 from queries.game.model import V0_TREATMENTS, default_game
 from queries.relations import fetch
@@ -100,6 +100,7 @@ def summary_command(args: argparse.Namespace) -> int:
     return 0
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m queries", description="ringlake queries")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -22,8 +22,10 @@ import queries.__main__
 import queries.run_compare
 import viz.__main__
 from lake.catalog import LakeError
-from lake.cli import OneLineParser, usage
+from lake.cli import INTERRUPTED, OneLineParser, interruptible, usage
+from lake.delta import LogError
 from lake.growth import grow_catalog
+from lake.layout import COMMIT_TABLE, delta_log_dir
 from lake.schema import lake_root
 from queries.install import APPENDABLE, code_stamp, install
 
@@ -38,7 +40,7 @@ PASS_THROUGH: dict[str, tuple[Callable[[list[str]], int | None], list[str]]] = {
     "report": (viz.__main__.main, ["report"]),
     "replay": (viz.__main__.main, ["replay"]),
 }
-USAGE_ERROR, INTERRUPTED = 2, 130
+USAGE_ERROR = 2
 
 
 def _lake_of(argv: list[str]) -> str | None:
@@ -46,6 +48,12 @@ def _lake_of(argv: list[str]) -> str | None:
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--lake")
     return parser.parse_known_args(argv)[0].lake
+
+
+def _commits(lake: str | None) -> list[str]:
+    """The commits of the lake's episodes table (its log's file names): what a collection adds."""
+    folder = delta_log_dir(lake_root(lake), COMMIT_TABLE)
+    return sorted(p.name for p in folder.glob("*.json")) if folder.is_dir() else []
 
 
 def catalog(lake: str | None, as_of: int | None = None, full: bool = False) -> int:
@@ -59,6 +67,9 @@ def catalog(lake: str | None, as_of: int | None = None, full: bool = False) -> i
     except LakeError as e:
         print(f"error: {e}", file=sys.stderr)
         return USAGE_ERROR
+    except LogError as e:
+        print(f"error: {e}; the catalog was not rebuilt, the lake is untouched", file=sys.stderr)
+        return 1
     except (OSError, duckdb.Error) as e:
         reason = e.strerror if isinstance(e, OSError) else str(e).strip().splitlines()[0]
         print(
@@ -71,6 +82,7 @@ def catalog(lake: str | None, as_of: int | None = None, full: bool = False) -> i
     return 0
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = ["collect", "catalog", *PASS_THROUGH]
@@ -83,9 +95,13 @@ def main(argv: list[str] | None = None) -> int:
         return USAGE_ERROR
     command, rest = argv[0], argv[1:]
     if command == "collect":
+        before = _commits(_lake_of(rest))
         code = collect.__main__.main(["run", *rest]) or 0
-        # a usage error wrote nothing; an interrupted collection is resumed, not catalogued
-        if code in (USAGE_ERROR, INTERRUPTED):
+        # a usage error wrote nothing; an interrupted collection is resumed, not catalogued;
+        # a refused or failed one that committed nothing (a held lock) leaves the catalog as it was
+        if code == USAGE_ERROR or code in INTERRUPTED.values():
+            return code
+        if code != 0 and _commits(_lake_of(rest)) == before:
             return code
         return catalog(_lake_of(rest)) or code
     if command == "catalog":
