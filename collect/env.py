@@ -61,6 +61,8 @@ ENV_PHASES = ("train", "eval")  # the phases an environment that records itself 
 # The reward an agent receives: float32, the very value the lake's `reward` column holds on the
 # row of the state it arrives at and the built-in replay buffer stores (docs/agents.md)
 REWARD_DTYPE = np.float32
+# plays one comparator twin (profile, lake, run, phase, scenario, episode, seed) into the lake
+TwinRecorder = Callable[[Profile, Path, str, str, str, int, int], None]
 POLICY_KEY = "policy"  # the run profile snapshot's key naming the policy that drove the AVs
 PROGRESS_EVERY_S = 50.0  # simulated seconds between progress reports
 
@@ -134,7 +136,7 @@ class RingEnv(ParallelEnv):
         run: str | None = None,
         policy: str | None = None,
         baselines: bool = True,
-        comparators: bool = True,
+        twins: TwinRecorder | None = None,
         progress: Progress | None = None,
     ) -> None:
         self.profile = profile = load_profile(profile) if isinstance(profile, str) else profile
@@ -170,9 +172,12 @@ class RingEnv(ParallelEnv):
         self._writer: EpisodeWriter | None = None  # the environment's own, when recording
         self._wall0 = 0.0
         self.lake, self.run, self.policy, self.baselines = None, run, policy, baselines
-        # the comparator twins an evaluation episode gets (the profile's comparator phases)
+        # the comparator twins an evaluation episode gets (the profile's comparator phases),
+        # played by `twins` (the built-in loop's `collect.train.record_comparator_twins`, which
+        # `ringlake.ring_v0` and the `ringlake/Ring-v0` id pass; the loop sits above this module)
         listed = tuple(p for p in profile.phases if p in COMPARATOR_PHASES)
-        self.comparators = listed if comparators else ()
+        self.twins = twins
+        self.comparators = listed if twins is not None else ()
         if lake is not None:
             if phase not in ENV_PHASES:
                 raise ValueError(f"phase {phase!r}: recording is for {', '.join(ENV_PHASES)}")
@@ -378,30 +383,22 @@ class RingEnv(ParallelEnv):
 
     def _record_comparator_twins(self) -> None:
         """The comparator episodes (`keep`, `random`, `seek`, those the profile lists) of the same
-        number and seed, played by the built-in loop as `collect run` plays them, so that
-        `policy_check` judges the environment's policy as it judges the built-in DQN."""
-        if not self.comparators:
+        number and seed, played by `twins` as `collect run` plays them, so that `policy_check`
+        judges the environment's policy as it judges the built-in DQN."""
+        if self.twins is None or not self.comparators:
             return
-        from collect.train import phase_policies, run_loop  # torch only where it is needed
-        from collect.vector import open_envs
-
-        lake, run, scenario, e, seed = (
-            self.lake, self.run, self.scenario, self.episode, self.episode_seed
-        )  # fmt: skip
         for phase in self.comparators:
-            committed = read.record(lake, run, phase, scenario, e)
+            committed = read.record(self.lake, self.run, phase, self.scenario, self.episode)
             if committed is not None:
-                if committed["seed"] != seed:
+                if committed["seed"] != self.episode_seed:
                     raise ValueError(
-                        f"eval {scenario} episode {e}: seed {seed} differs from its committed "
-                        f"{phase} twin's {committed['seed']}; reset with that seed or use "
-                        "another run"
+                        f"eval {self.scenario} episode {self.episode}: seed {self.episode_seed} "
+                        f"differs from its committed {phase} twin's {committed['seed']}; reset "
+                        "with that seed or use another run"
                     )
                 continue
-            policies, extras = phase_policies(self.profile, lake, run, phase, scenario)
-            with open_envs(self.profile, scenario, phase, lake, run) as envs:
-                run_loop(envs, [seed], [e], [policies])
-                envs.finish([extras])
+            self.twins(self.profile, self.lake, self.run, phase, self.scenario, self.episode,
+                       self.episode_seed)  # fmt: skip
 
     # -- the PettingZoo API
     def reset(

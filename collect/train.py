@@ -330,6 +330,18 @@ def resimulate_training_episode(
     return digest, read.record(lake, run, "train", scenario, episode)["steps_sha256"]
 
 
+def record_comparator_twins(
+    profile: Profile, lake: Path, run: str, phase: str, scenario: str, episode: int, seed: int
+) -> None:
+    """One comparator episode (`keep`, `random` or `seek`) of `episode`'s number and `seed`,
+    played by the loop as `collect run` plays it: the twin `RingEnv(twins=...)` records beside
+    each evaluation episode of an outside agent."""
+    policies, extras = phase_policies(profile, lake, run, phase, scenario)
+    with open_envs(profile, scenario, phase, lake, run) as envs:
+        run_loop(envs, [seed], [episode], [policies])
+        envs.finish([extras])
+
+
 def phase_policies(
     profile: Profile,
     lake: Path,

@@ -37,6 +37,7 @@ from collect.profile import load_profile
 from collect.seeds import train_seed
 from lake.catalog import connect
 from queries.run_compare import compare
+from ringlake import ring_v0
 from ringlake.__main__ import catalog
 
 POLICY = "sb3_dqn"
@@ -106,7 +107,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )  # fmt: skip
     model.learn(total_timesteps=args.timesteps)
     vec.close()
-    env = RingEnv(profile, args.scenario, "eval", lake=args.lake, run=args.run, policy=POLICY)
+    env = ring_v0.parallel_env(  # with the keep, random and seek twins of each episode
+        profile=profile,
+        scenario=args.scenario,
+        phase="eval",
+        lake=args.lake,
+        run=args.run,
+        policy=POLICY,
+    )
     means = evaluate(model, env, args.eval_episodes or profile.eval.episodes)
     env.close()
     catalog(str(args.lake))

@@ -108,8 +108,7 @@ def test_the_environment_returns_the_reward_the_lake_records(tmp_path: Path) -> 
     recorded on the row at t, as float32, bit for bit; the first control row (t = loading_s)
     holds the reward of the loading period's last step, which no step returns."""
     profile, lake = short(), tmp_path / "lake"
-    env = RingEnv(profile, SCENARIO, lake=lake, run="r", policy="random", baselines=False,
-                  comparators=False)  # fmt: skip
+    env = RingEnv(profile, SCENARIO, lake=lake, run="r", policy="random", baselines=False)
     returned = {}
     rng = np.random.default_rng(3)
     obs, infos = env.reset()
@@ -138,7 +137,9 @@ def two_env_runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     lake = tmp_path_factory.mktemp("agents") / "lake"
     profile = short(130.0)
     for run, policy in (("mine", "random"), ("keeper", "keep")):
-        env = RingEnv(profile, SCENARIO, lake=lake, run=run, policy=policy)
+        env = ring_v0.parallel_env(
+            profile=profile, scenario=SCENARIO, lake=lake, run=run, policy=policy
+        )
         rng = np.random.default_rng(11)
         for _ in range(2):
             obs, infos = env.reset()

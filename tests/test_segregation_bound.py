@@ -277,9 +277,10 @@ def test_the_report_sets_the_bound_in_its_headline_table_and_on_the_max_flow_fig
         _, page = headline_html(ctx)
         figure = fundamental_diagrams(ctx)
         spec = figure.chart.to_dict()  # the chart validates with the marker's layer
-    assert "segregation bound at 50 % AV: perfect segregation − no control" in page
-    assert "480 (at the edge of the measured range: the AV and HV at their densest point); " in page
-    assert "369 % of the paper&#x27;s gain" in page
+    assert "segregation bound 50% AV: perfect segregation − no control" in page
+    assert "<td>480 (at the edge of the measured range)</td><td>130</td>" in page
+    assert "at the edge of the measured range: the AV and HV at their densest measured" in page
+    assert "segregation bound / paper&#x27;s gain</td><td>369 %</td>" in page
     assert "<td>480</td><td>130</td>" in figure.table_html
     marks = [layer["mark"] for panel in spec["hconcat"] for layer in panel["layer"]]
     assert {"type": "point", "shape": "diamond", "size": 90, "filled": True, "color": "black"} in (

@@ -12,6 +12,7 @@ from conftest import ROOT, run_cli
 from polars.testing import assert_frame_equal
 
 from lake.catalog import connect, view_sql
+from lake.growth import STAMP_TABLE
 from lake.schema import COLUMNS, PARTITION_KEYS, PARTITIONS, RUNS, SCHEMAS, duckdb_type
 from queries.dictionary import describe, relations
 from queries.install import sql_files
@@ -72,6 +73,7 @@ def test_the_relations_documented_are_the_real_catalogs(smoke_lake: Path) -> Non
             con.execute(statement)
         con.execute(sql_files()["catalog_relations"].read_text())  # which lists them
         lake_own = set(catalog_relations(con)) - {"catalog_relations"}
+    lake_own.add(STAMP_TABLE)  # what a grown catalog was built from: bookkeeping, not a relation
     signatures = {r.name: r.parameters for r in documented}
     with connect(smoke_lake) as con:
         names = [n for n in catalog_relations(con) if n not in lake_own]
