@@ -12,13 +12,16 @@ import dataclasses
 import shlex
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from collect.executors import EXECUTORS, ExecutorError, make_executor
 from collect.network import network_xml
 from collect.profile import (
     PROFILE_DIR,
     SETTINGS_KEY,
+    Profile,
     ProfileError,
     check_name,
     load_profile,
@@ -55,6 +58,12 @@ def _usage_error(message: str) -> int:
     return 2
 
 
+def run_snapshot(profile: Profile, settings: Sequence[str] = ()) -> dict[str, Any]:
+    """What `run.json` records of a run's profile: the resolved profile (--set applied) and,
+    where given, the settings themselves; a resume must match it."""
+    return profile.to_dict() | ({SETTINGS_KEY: list(settings)} if settings else {})
+
+
 def run_command(args: argparse.Namespace) -> int:
     try:
         profile = load_profile(args.profile, args.settings)
@@ -87,7 +96,7 @@ def run_command(args: argparse.Namespace) -> int:
     except ExecutorError as e:
         return _usage_error(str(e))
     try:  # before the lock (whose file names its holder): a refusal changes no file
-        check_resumable(lake, run, profile.to_dict())
+        check_resumable(lake, run, run_snapshot(profile, args.settings))
     except ValueError as e:
         return _usage_error(str(e))
     try:  # before anything is written: a second writer of the run stops here, in one line
@@ -112,9 +121,7 @@ def _collect(
 ) -> int:
     try:  # the run keeps the profile as loaded: --scenarios and --phases select parts of it
         network = network_xml(profile.ring).encode()
-        # the resolved profile (--set applied) and, where given, the settings themselves
-        snapshot = profile.to_dict() | ({SETTINGS_KEY: list(settings)} if settings else {})
-        write_run(lake, run, snapshot, files={NETWORK_FILE: network})
+        write_run(lake, run, run_snapshot(profile, settings), files={NETWORK_FILE: network})
         cleanup = prepare_run(lake, run)
     except ValueError as e:
         return _usage_error(str(e))

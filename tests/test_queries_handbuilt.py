@@ -856,7 +856,9 @@ def test_a_changed_default_moves_every_dependent_number_and_no_cached_row_is_rea
     gets them computed from steps, never the cached rows."""
     _three_phases(hand)
     with hand.connect() as con:
-        platoons = rows_of(con, "select t, n_platoons from platoons() where phase = 'eval'")
+        platoons = rows_of(
+            con, "select t, n_platoons from platoons() where phase = 'eval' order by t"
+        )
         sections = rows_of(con, "select distinct section from edie_cells() where phase = 'eval'")
     assert sum(r["n_platoons"] for r in platoons) > 0 and len(sections) == 4
     edited = tmp_path / "sql"
@@ -874,7 +876,7 @@ def test_a_changed_default_moves_every_dependent_number_and_no_cached_row_is_rea
         keys = rows_of(con, "select distinct computed_with from edie_cells_defaults")
         assert [k["computed_with"]["dx_m"] for k in keys] == [500]
         # every dependent number moved: no link at d0_m = -5, two sections of 500 m
-        moved = rows_of(con, "select t, n_platoons from platoons() where phase = 'eval'")
+        moved = rows_of(con, "select t, n_platoons from platoons() where phase = 'eval' order by t")
         assert [r["t"] for r in moved] == [r["t"] for r in platoons]
         assert {r["n_platoons"] for r in moved} == {0}
         spatial = rows_of(con, "select sum(b) as b from spatial_org() where phase = 'eval'")

@@ -197,7 +197,8 @@ def test_a_killed_training_resumes_to_the_uninterrupted_hashes(tmp_path: Path) -
     saved = checkpoints(lake, "resume", "d25_av50")
     assert [trained for trained, _ in saved] == [5, 6]  # the latest two
     left = sorted(p.name for p in saved[0][1].parent.iterdir())
-    assert left == sorted(p.name for _, p in saved)  # no temporary file left
+    kept = [p.name for _, p in saved]
+    assert left == sorted([*kept, *(f"{name}.sha256" for name in kept)])  # no temporary file
     assert check_lake(lake, hashes=True).ok
 
 

@@ -15,7 +15,9 @@ import torch
 from conftest import run_cli
 from rerun.chunk import RrdReader
 
+from collect.checkpoint import digest_path
 from lake.catalog import connect
+from lake.writer import file_sha256
 
 KEY = ("smoke", "baseline", "d25_av50", 1)  # the smoke scenario with lane changes in it
 WHERE = "run = ? and phase = ? and scenario = ? and episode = ?"
@@ -226,6 +228,7 @@ def moving_lake(smoke_lake: Path, tmp_path_factory: pytest.TempPathFactory) -> P
     bias = next(k for k in reversed(list(state["online"])) if k.endswith("bias"))
     state["online"][bias] += torch.tensor([0.0, 50.0, 50.0])
     torch.save(state, path)
+    digest_path(path).write_text(file_sha256(path) + "\n")  # an edit made on purpose
     run_cli("ringlake", "collect", *common, "--scenarios", "d25_av50", "--phases", "eval")
     return lake
 
