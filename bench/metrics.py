@@ -39,7 +39,7 @@ from typing import Any
 import duckdb
 
 from bench.record import figure, print_figures, record_figures
-from lake.catalog import view_sql
+from lake.catalog import _configure, view_sql
 from lake.schema import lake_root
 from queries.install import DEFAULTS, create, install
 from queries.relations import RELATIONS
@@ -82,6 +82,7 @@ def _build(lake: Path, path: Path) -> tuple[duckdb.DuckDBPyConnection, tuple[flo
     """A catalog of `lake` at `path`, built as `build_catalog` does, and the wall and CPU time
     installing the relations of `queries` took [s]."""
     con = duckdb.connect(str(path))
+    _configure(con, lake)
     for statement in view_sql(lake):
         con.execute(statement)
     t0, c0 = time.perf_counter(), time.process_time()

@@ -250,7 +250,8 @@ def seek_lanes(prospects: np.ndarray, mask: np.ndarray, gain_mps: float) -> np.n
     """The lane seeker's actions (int8): the possible adjacent lane whose prospect
     (`lane_prospects`) beats the own lane's by more than `gain_mps`, the better of the two
     where both do (left on a tie, the overtaking side); keep otherwise."""
-    gain = prospects[:, 1:] - prospects[:, :1]  # left, right against own; inf - inf is NaN
+    with np.errstate(invalid="ignore"):  # inf - inf (open road on both sides) is NaN, kept out
+        gain = prospects[:, 1:] - prospects[:, :1]  # left, right against own
     gain = np.where(np.isnan(gain), -np.inf, gain)
     gain[~mask[:, 1:]] = -np.inf
     best = np.argmax(gain, axis=1)  # 0 left, 1 right; the first on a tie

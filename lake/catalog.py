@@ -141,8 +141,17 @@ def _snapshot_tables(lake: Path, version: int | None, records: list[DataFile]) -
     return statements
 
 
+# DuckDB 2.0.1's `window_self_join` rewrite (an unordered window aggregate turned into a join of
+# two group-bys over copies of the scan) drops the copy's filters on partition columns: a share
+# such as `count(*) / sum(count(*)) over (partition by phase)` under `where scenario = 'd40_av75'`
+# divided by the count over every scenario. Off on every connection ringlake opens; a DuckDB of
+# one's own on the catalog file needs the same line (docs/lake.md).
+SAFE_OPTIMIZERS = "set disabled_optimizers = 'window_self_join'"
+
+
 def _configure(con: duckdb.DuckDBPyConnection, lake: Path) -> None:
     con.execute(f"set file_search_path = {_quote(str(Path(lake).resolve()))}")
+    con.execute(SAFE_OPTIMIZERS)
 
 
 def build_catalog(

@@ -109,6 +109,37 @@ def test_data_tests_return_no_rows(smoke_lake: Path) -> None:
             assert con.sql(sql).fetchall() == [], sql
 
 
+def test_a_share_under_a_filter_on_partition_columns_divides_by_the_filtered_rows(
+    smoke_lake: Path,
+) -> None:
+    """Per-lane counts over their sum per (phase, class), under a filter on the partition
+    columns: DuckDB 2.0.1's `window_self_join` rewrite summed over every scenario instead
+    (61,000 AV rows for 12,000 on this lake), so ringlake's connections turn it off
+    (`lake.catalog.SAFE_OPTIMIZERS`)."""
+    table = pl.read_parquet(smoke_lake / "steps" / "**" / "*.parquet", hive_partitioning=True)
+    scenario = table["scenario"].min()
+    kept = table.filter(pl.col("phase").is_in(["eval", "keep"]) & (pl.col("scenario") == scenario))
+    expected = dict(
+        kept.group_by("phase", "cls").len().select(pl.concat_str("phase", "cls"), "len").iter_rows()
+    )
+    with connect(smoke_lake) as con:
+        rows = con.execute(
+            """
+            with per_lane as (
+                select phase, cls, lane, count(*) as n
+                from steps
+                where phase in ('eval', 'keep') and scenario = ?
+                group by all
+            )
+            select phase || cls, sum(n) over (partition by phase, cls) from per_lane
+            """,
+            [scenario],
+        ).fetchall()
+    assert len(rows) >= 2 * len(expected) and len(expected) == 4
+    for key, total in rows:
+        assert total == expected[key], (key, total, expected[key])
+
+
 def test_steps_hash_recomputes_from_the_file(smoke_lake: Path) -> None:
     report = check_lake(smoke_lake, hashes=True)
     assert report.ok, report.problems
