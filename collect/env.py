@@ -45,7 +45,14 @@ import pyarrow as pa
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from collect.mdp import fastest_mps, observation_bounds, observe, random_valid, reward_parts
+from collect.mdp import (
+    fastest_mps,
+    follower_speeds,
+    observation_bounds,
+    observe,
+    random_valid,
+    reward_parts,
+)
 from collect.network import network_xml
 from collect.profile import Profile, check_name, load_profile, parse_scenario, vehicle_counts
 from collect.scenario import AV
@@ -305,7 +312,8 @@ class RingEnv(ParallelEnv):
             self._finish()
             return self._obs
         states, mask, r = observe(state, agents, control, ring.lanes, ring.length_m)
-        parts = reward_parts(state.speed_mps[agents], state.lane_change[agents], control)
+        follower = follower_speeds(state, agents) if control.w_follower else None
+        parts = reward_parts(state.speed_mps[agents], state.lane_change[agents], control, follower)
         self.total_reward += float(r.sum())
         self._obs = obs = Observation(
             state.t, states, mask, r, parts, sim.done, agents, sim.draws.fleet[agents], state

@@ -187,21 +187,40 @@ def _lane_slots(
     return out
 
 
+def follower_speeds(s: StepState, agents: np.ndarray) -> np.ndarray:
+    """The speed of the vehicle right behind each of `agents` in its lane (the one whose leader
+    it is); an AV alone in its lane counts its own speed [m/s]."""
+    follower = np.full(len(s.ids), -1, np.int64)
+    behind = np.flatnonzero(s.leader >= 0)
+    follower[s.leader[behind]] = behind
+    mine = follower[agents]
+    return np.where(mine >= 0, s.speed_mps[mine], s.speed_mps[agents])
+
+
 def reward_parts(
-    speed_mps: np.ndarray, lane_change: np.ndarray, cfg: Control
+    speed_mps: np.ndarray,
+    lane_change: np.ndarray,
+    cfg: Control,
+    follower_mps: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """The reward's parts, keyed like the profile's weights: w_speed·u and -w_lane_change·I."""
-    return {
+    """The reward's parts, keyed like the profile's weights: w_speed·u, -w_lane_change·I and
+    w_follower·u_f (u_f: `follower_speeds`; needed only where w_follower is not 0)."""
+    parts = {
         "speed": cfg.w_speed * speed_mps,
         "lane_change": -cfg.w_lane_change * (lane_change != 0),
     }
+    if cfg.w_follower:  # the paper's AV has no such part: its reward stays bit for bit
+        parts["follower"] = cfg.w_follower * follower_mps
+    return parts
 
 
-def reward(speed_mps: np.ndarray, lane_change: np.ndarray, cfg: Control) -> np.ndarray:
-    """r_t = w_speed·u_t - w_lane_change·I_t per AV, I_t = 1 when its lane change completed in
-    the step that ended at t (float64)."""
-    parts = reward_parts(speed_mps, lane_change, cfg)
-    return parts["speed"] + parts["lane_change"]
+def reward(s: StepState, agents: np.ndarray, cfg: Control) -> np.ndarray:
+    """r_t = w_speed·u_t - w_lane_change·I_t (+ w_follower·u_f,t) per AV of `agents`, I_t = 1
+    when its lane change completed in the step that ended at t (float64)."""
+    follower = follower_speeds(s, agents) if cfg.w_follower else None
+    parts = reward_parts(s.speed_mps[agents], s.lane_change[agents], cfg, follower)
+    total = parts["speed"] + parts["lane_change"]
+    return total + parts["follower"] if "follower" in parts else total
 
 
 def observe(
@@ -214,7 +233,7 @@ def observe(
             f"the state at t = {s.t:g} s carries no possible actions: the AVs do not act"
         )
     states = build_states(s, agents, cfg, lanes, ring_m)
-    return states, s.possible, reward(s.speed_mps[agents], s.lane_change[agents], cfg)
+    return states, s.possible, reward(s, agents, cfg)
 
 
 def random_valid(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:

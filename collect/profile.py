@@ -88,6 +88,9 @@ class Control:
     # reward
     w_speed: float = field(default=0.1, metadata=_range(0.0, 100.0))
     w_lane_change: float = field(default=1.0, metadata=_range(0.0, 1000.0))
+    # an experiment's lever, not the paper's (0: the paper's self-interested AV): the weight of
+    # the speed of the vehicle behind the AV in its lane, MOBIL's politeness in reward form
+    w_follower: float = field(default=0.0, metadata=_range(0.0, 100.0))
     # actions: the AVs' lane-change mode from the end of the loading period, how long a request
     # stays pending, and whether a change SUMO would refuse is masked out of the actions
     lane_change_mode: int = field(default=768, metadata=_range(0, 4095))

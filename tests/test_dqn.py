@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -19,10 +20,10 @@ from collect.dqn import (
     td_update,
     update,
 )
-from collect.mdp import build_states, neighbour_slots, reward_parts
+from collect.mdp import build_states, follower_speeds, neighbour_slots, reward_parts
 from collect.profile import Control, Dqn
 from collect.scenario import AV, HV
-from collect.sim import StepState, action_mask
+from collect.sim import StepState, action_mask, ring_leaders
 
 RING_M = 1000.0
 RADIUS = RING_M / (2 * math.pi)
@@ -195,6 +196,25 @@ def test_reward_parts_match_the_weights() -> None:
     parts = reward_parts(np.array([20.0, 10.0]), np.array([0, -1], np.int8), cfg)
     assert parts["speed"].tolist() == pytest.approx([2.0, 1.0])
     assert parts["lane_change"].tolist() == pytest.approx([0.0, -1.0])
+
+
+def test_the_follower_part_prices_the_speed_of_the_vehicle_behind() -> None:
+    """w_follower·u_f: the speed of the vehicle whose leader the AV is; an AV alone in its lane
+    counts its own speed; at w_follower = 0 (the paper's AV) there is no such part."""
+    # lane 0: vehicles 0 (AV, at 10 m), 1 (HV, at 5 m, behind 0), 2 (HV, at 50 m, ahead of 0)
+    # lane 1: vehicle 3 (AV) alone
+    lane = np.array([0, 0, 0, 1], np.int8)
+    pos = np.array([10.0, 5.0, 50.0, 30.0])
+    leader, _ = ring_leaders(lane, pos, 5.0, 1000.0)
+    speed = np.array([20.0, 12.0, 25.0, 18.0])
+    s = SimpleNamespace(ids=["a", "b", "c", "d"], leader=leader, speed_mps=speed)
+    agents = np.array([0, 3])
+    assert follower_speeds(s, agents).tolist() == [12.0, 18.0]
+    cfg = Control(w_speed=0.1, w_lane_change=1.0, w_follower=0.05)
+    parts = reward_parts(speed[agents], np.array([1, 0], np.int8), cfg, follower_speeds(s, agents))
+    assert parts["follower"].tolist() == pytest.approx([0.6, 0.9])
+    assert sorted(parts) == ["follower", "lane_change", "speed"]
+    assert "follower" not in reward_parts(speed[agents], np.zeros(2, np.int8), Control())
 
 
 def test_one_update_lowers_the_td_loss_on_a_fixed_batch() -> None:

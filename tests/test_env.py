@@ -73,7 +73,7 @@ def test_reset_runs_the_loading_period_and_observes_like_the_builtin_agents() ->
     # every AV asks for the left lane: those in the leftmost lane keep theirs
     obs, rewards, terms, truncs, infos = env.step(dict.fromkeys(env.agents, ACTION_LEFT))
     state = env._obs.ring
-    expected = reward(state.speed_mps[sim.agents], state.lane_change[sim.agents], cfg)
+    expected = reward(state, sim.agents, cfg)
     for k, a in enumerate(env.possible_agents):
         parts = infos[a]["reward_parts"]
         assert rewards[a] == float(np.float32(expected[k]))  # float32, as the lake holds it

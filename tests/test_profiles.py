@@ -59,6 +59,10 @@ BAD = {
         "dqn.w_lane_change: moved to [control] (the decision problem's section); write it as "
         "control.w_lane_change",
     ),
+    "negative politeness": (
+        'name = "x"\nscenarios = ["d40_av50"]\n[control]\nw_follower = -0.5\n',
+        "control.w_follower = -0.5: must be in [0.0, 100.0]",
+    ),
     "mode out of range": (
         'name = "x"\nscenarios = ["d40_av50"]\n[control]\nlane_change_mode = 5000\n',
         "control.lane_change_mode = 5000: must be in [0, 4095]",
