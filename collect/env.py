@@ -27,8 +27,15 @@ keep (never carried out). They go where `reset_arrays(write=...)` says (the buil
 writer), or, when the environment records itself (`lake=`, `run=`, `policy=`), into the lake:
 each completed episode is committed through the lake's `EpisodeWriter`, and an evaluation
 episode gets its baseline twin (no control, same seed). The run's profile snapshot carries the
-policy's name under `policy` (docs/env.md). libsumo holds one simulation per process: one
-episode at a time per process, whichever environment object runs it.
+policy's name under `policy` (docs/env.md).
+
+libsumo holds one simulation per process. With `process="auto"` (the default) an environment
+runs its simulation in this process when libsumo is free here, and otherwise (another
+environment's episode is live) in a spawned process of its own (`collect.sim.ProcessSim`), so
+that two environments stepped alternately, or SB3's `DummyVecEnv`, see what each would see
+alone; `process=True` always runs it in a process of its own, `process=False` never (a busy
+libsumo then raises `collect.sim.SimulationBusy`). The twins an evaluation episode records run
+in this process before its own episode starts, under the same rule.
 """
 
 from __future__ import annotations
@@ -50,7 +57,15 @@ from collect.network import network_xml
 from collect.profile import Profile, check_name, load_profile, parse_scenario, vehicle_counts
 from collect.scenario import AV
 from collect.seeds import eval_seed, train_seed
-from collect.sim import ACTION_KEEP, N_ACTIONS, NO_ACTION, RingSim, StepState
+from collect.sim import (
+    ACTION_KEEP,
+    N_ACTIONS,
+    NO_ACTION,
+    ProcessSim,
+    RingSim,
+    StepState,
+    simulation_holder,
+)
 from collect.steps import StepRows, vehicles_table
 from lake import read
 from lake.schema import COMPARATOR_PHASES, NETWORK_FILE, PHASES
@@ -121,7 +136,9 @@ class RingEnv(ParallelEnv):
     length (`train.sim_s` in `train`, `sim.sim_s` otherwise), the default seeds (the built-in seed
     of the phase's next episode when `reset` is given none), whether the AVs are controlled (not
     in `baseline`) and, when recording, the phase the episodes go to (`train` or `eval`).
-    `progress(episode, t)` is called every PROGRESS_EVERY_S simulated seconds.
+    `progress(episode, t)` is called every PROGRESS_EVERY_S simulated seconds. `process`: where
+    the simulation runs ("auto": here while libsumo is free here, else in a process of its own;
+    True: in a process of its own; False: here, or `SimulationBusy`).
     """
 
     metadata = {"name": "ringlake_ring_v0", "render_modes": [], "is_parallelizable": True}
@@ -138,7 +155,10 @@ class RingEnv(ParallelEnv):
         baselines: bool = True,
         twins: TwinRecorder | None = None,
         progress: Progress | None = None,
+        process: bool | str = "auto",
     ) -> None:
+        if process not in (True, False, "auto"):
+            raise ValueError(f"process {process!r}: must be 'auto', True or False")
         self.profile = profile = load_profile(profile) if isinstance(profile, str) else profile
         self.scenario = scenario = scenario or profile.scenarios[0]
         density, share = parse_scenario(scenario)
@@ -160,7 +180,9 @@ class RingEnv(ParallelEnv):
             1.0, fastest_mps(profile.ring, profile.vehicles) / profile.control.speed_scale_mps
         )
         self.state_space = spaces.Box(-1.0, top, (STATE_FEATURES * n,), np.float32)
-        self.sim = RingSim(profile, scenario, profile.episode_s(phase), controlled=controlled)
+        self.process = process
+        where = ProcessSim if process is True else RingSim
+        self.sim = where(profile, scenario, profile.episode_s(phase), controlled=controlled)
         self.episode = -1  # the current episode's number (its lake episode when recording)
         self.episode_seed: int | None = None  # the current episode's seed
         self._seeds: int | None = None  # the last seed given to reset, counted on by those after
@@ -242,6 +264,12 @@ class RingEnv(ParallelEnv):
         self._write = write or _discard
         self.finished, self.total_reward = None, 0.0
         self._wall0 = time.perf_counter()
+        if self.process == "auto" and type(self.sim) is RingSim and simulation_holder() is not None:
+            # another environment's episode is live in this process's libsumo: this one moves
+            # to a process of its own, for the environment's life
+            sim = self.sim
+            self.sim = ProcessSim(sim.profile, sim.scenario, self.profile.episode_s(self.phase),
+                                  controlled=sim.controlled)  # fmt: skip
         try:
             state = self.sim.reset(self.episode_seed)
             self._rows = StepRows(
@@ -377,9 +405,12 @@ class RingEnv(ParallelEnv):
             return
         twin = RingEnv(self.profile, scenario, "baseline")
         level = self.profile.lake.compression_level
-        with EpisodeWriter(lake, run, "baseline", scenario, e, level) as writer:
-            twin.reset_arrays(seed, episode=e, write=writer.write_steps)
-            writer.commit(twin.finished.vehicles, twin.finished.record)
+        try:
+            with EpisodeWriter(lake, run, "baseline", scenario, e, level) as writer:
+                twin.reset_arrays(seed, episode=e, write=writer.write_steps)
+                writer.commit(twin.finished.vehicles, twin.finished.record)
+        finally:
+            twin.close()  # its process too, where libsumo was busy here
 
     def _record_comparator_twins(self) -> None:
         """The comparator episodes (`keep`, `random`, `seek`, those the profile lists) of the same
@@ -439,6 +470,8 @@ class RingEnv(ParallelEnv):
 
     def close(self) -> None:
         self._abort()
+        if isinstance(self.sim, ProcessSim):
+            self.sim.stop()
 
 
 def agent_info(obs: Observation, k: int) -> dict[str, Any]:

@@ -11,14 +11,17 @@ Nothing here knows of learning or of the lake: `collect.train` runs the loops.
 from __future__ import annotations
 
 import contextlib
+import gc
 import io
 import math
 import tempfile
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from collect.child import Child
 from collect.network import edge_ids, write_network
 from collect.profile import Profile
 from collect.scenario import AV, Draws, draw_vehicles
@@ -31,6 +34,17 @@ NO_ACTION = -1  # the action of a vehicle that makes no decision (HVs, AVs befor
 
 class SimulationError(RuntimeError):
     """An episode that cannot be run as specified (vehicles not inserted, teleports, arrivals)."""
+
+
+class SimulationBusy(RuntimeError):
+    """A simulation started in a process whose libsumo runs another one's episode."""
+
+
+BUSY = (
+    "libsumo holds one simulation per process and another RingSim's episode is live in this "
+    "one: close that environment first, or run each environment in a process of its own "
+    "(SB3's SubprocVecEnv, SuperSuit's multiprocessing vector env, or RingEnv(process=True))"
+)
 
 
 @dataclass
@@ -191,8 +205,39 @@ def import_libsumo():
     return libsumo
 
 
+# The RingSim whose simulation this process's libsumo holds, from `libsumo.start` in its `reset`
+# to its `close` (None: libsumo holds none). A weak reference: a RingSim dropped mid-episode
+# without `close` does not hold libsumo for ever, but its simulation is still loaded.
+_holder: weakref.ref[RingSim] | None = None
+
+
+def simulation_holder() -> RingSim | None:
+    """The RingSim whose live episode this process's libsumo runs, if any: one that nothing
+    references any more (dropped, perhaps in a reference cycle) is collected and is none."""
+    if _holder is not None and _holder() is not None:
+        gc.collect()  # only here, where another episode seems live: a collection costs ~10 ms
+    return _holder() if _holder is not None else None
+
+
+def _claim(sim: RingSim, libsumo) -> None:
+    """Make `sim` the holder of libsumo, before it starts SUMO; refused while another is live."""
+    global _holder
+    if simulation_holder() is not None:
+        raise SimulationBusy(BUSY)
+    if _holder is not None:  # its holder was dropped mid-episode: its simulation is still loaded
+        libsumo.close()
+    _holder = weakref.ref(sim)
+
+
+def _release(sim: RingSim) -> None:
+    global _holder
+    if _holder is not None and _holder() is sim:
+        _holder = None
+
+
 class RingSim:
-    """One episode of a scenario on the ring (one SUMO per process: libsumo holds one).
+    """One episode of a scenario on the ring (one SUMO per process: libsumo holds one; a second
+    RingSim's `reset` while one's episode is live raises `SimulationBusy`).
 
     `reset(seed)` draws the vehicles, starts SUMO and steps until every vehicle is on the road;
     `step(action)` requests the AVs' lane changes (`action` per vehicle, NO_ACTION where none,
@@ -221,7 +266,9 @@ class RingSim:
         profile = self.profile
         self.draws = draws = draw_vehicles(profile, self.scenario, seed)
         self.agents = np.flatnonzero(draws.cls == AV)
-        libsumo = self._sumo = import_libsumo()
+        libsumo = import_libsumo()
+        _claim(self, libsumo)
+        self._sumo = libsumo  # from here on `close` frees libsumo, whatever fails
         # SUMO reads its input files when it starts, so they need to exist only for that moment
         with tempfile.TemporaryDirectory(prefix="ringlake-net-") as tmp:
             net, vtypes = write_network(profile.ring, profile.vehicles, profile.control, Path(tmp))
@@ -334,12 +381,84 @@ class RingSim:
         return mask
 
     def close(self) -> None:
+        """End the episode's SUMO and free this process's libsumo for another simulation."""
         if self._sumo is not None:
             self._sumo.close()
             self._sumo = None
+            _release(self)
 
     def __enter__(self) -> RingSim:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class ProcessSim:
+    """A RingSim in a spawned process of its own (`collect.child.Child`), with the interface
+    `collect.env.RingEnv` drives: `reset`, `step`, `close`, and the attributes it reads (`k`,
+    `done`, `n_steps`, `draws`, `agents`, `ids`), copied back with each answer. The same seed
+    gives the same states as in this process, hash for hash. The process starts at the first
+    `reset` and is kept across episodes (`close` frees its SUMO) until `stop`.
+    """
+
+    def __init__(
+        self, profile: Profile, scenario: str, sim_s: float, controlled: bool = False
+    ) -> None:
+        self.profile, self.scenario, self.controlled = profile, scenario, controlled
+        self.n_steps = round(sim_s / profile.sim.step_s)
+        self.k = 0
+        self.draws: Draws | None = None
+        self.ids: list[str] = []
+        self.agents = np.zeros(0, np.int64)
+        self._args = (profile, scenario, sim_s, controlled)
+        self._child: Child | None = None
+        self._ended: weakref.finalize | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.k == self.n_steps
+
+    def reset(self, seed: int) -> StepState:
+        if self._child is None:
+            self._child = Child(_ServedSim, self._args)
+            self._ended = weakref.finalize(self, self._child.stop)  # dropped: the child ends
+        state, self.draws, self.agents, self.ids, self.k = self._child.call("reset", seed)
+        return state
+
+    def step(self, action: np.ndarray | None) -> StepState:
+        state, self.k = self._child.call("step", action)
+        return state
+
+    def close(self) -> None:
+        """End the episode's SUMO; the process stays for the next `reset`."""
+        if self._child is None:
+            return
+        if not self._child.alive:  # it died (its error is being raised): nothing to free
+            self.stop()
+            return
+        self._child.call("close")
+
+    def stop(self) -> None:
+        """End the process (the next `reset` starts another)."""
+        if self._ended is not None:
+            self._ended()  # `Child.stop`, once
+        self._child = self._ended = None
+
+
+class _ServedSim:
+    """A ProcessSim's RingSim, in its process: each answer carries what the proxy copies."""
+
+    def __init__(self, *args: object) -> None:
+        self.sim = RingSim(*args)
+
+    def reset(self, seed: int) -> tuple:
+        sim = self.sim
+        state = sim.reset(seed)
+        return state, sim.draws, sim.agents, sim.ids, sim.k
+
+    def step(self, action: np.ndarray | None) -> tuple[StepState, int]:
+        return self.sim.step(action), self.sim.k
+
+    def close(self) -> None:
+        self.sim.close()

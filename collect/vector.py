@@ -17,16 +17,13 @@ loop, which sends actions and receives observations.
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
-import traceback
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
+from collect.child import Child, result
 from collect.env import Observation, Progress, RingEnv
-from collect.orphans import start_worker
 from lake.writer import AlreadyCommitted, EpisodeWriter, StepsHasher, episode_record
 
 
@@ -151,29 +148,16 @@ class LocalEnvs:
         return [self.slot.finish(extras[0])]
 
 
-def _serve(conn: Any, args: tuple, progress_queue: Any, parent: int) -> None:
-    """An environment process: one `EnvSlot`, its methods called over `conn` until "close";
-    it dies with the process that started it (`parent`), as that one dies with its driver."""
-    start_worker(parent)
+def _queued_slot(args: tuple, progress_queue: Any) -> EnvSlot:
+    """An `EnvSlot` built where it runs (a child process, a Ray actor), reporting its progress
+    to the sweep's `progress_queue` (None: nowhere)."""
     scenario, phase = args[1], args[2]
 
     def progress(episode: int, t: float | None) -> None:
         if progress_queue is not None:
             progress_queue.put((phase, scenario, episode, t))
 
-    slot = EnvSlot(*args, progress=progress)
-    try:
-        while True:
-            method, payload = conn.recv()
-            if method == "close":
-                break
-            try:
-                conn.send(("ok", getattr(slot, method)(*payload)))
-            except Exception as e:  # noqa: BLE001 - handed to the loop, which raises it
-                conn.send(("error", (e, traceback.format_exc())))
-    finally:
-        slot.close()
-        conn.close()
+    return EnvSlot(*args, progress=progress)
 
 
 class _RemoteEnvs:
@@ -195,57 +179,30 @@ class _RemoteEnvs:
 
 
 class ProcessEnvs(_RemoteEnvs):
-    """K environments, each in a spawned process of this machine (fork would let libsumo be
-    inherited), kept for the vector's life."""
+    """K environments, each in a spawned process of this machine (`collect.child.Child`), kept
+    for the vector's life."""
 
     def __init__(self, k: int, args: tuple, progress_queue: Any = None) -> None:
         self.size = k
-        ctx = mp.get_context("spawn")
-        self._conns, self._procs = [], []
-        for _ in range(k):
-            mine, theirs = ctx.Pipe()
-            proc = ctx.Process(
-                target=_serve, args=(theirs, args, progress_queue, os.getpid()), daemon=True
-            )
-            proc.start()
-            theirs.close()
-            self._conns.append(mine)
-            self._procs.append(proc)
+        self._children = [Child(_queued_slot, (args, progress_queue)) for _ in range(k)]
 
     def __enter__(self) -> ProcessEnvs:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if exc[0] is not None:  # stopped or failed: the environments stop too (and clean up)
-            for proc in self._procs:
-                proc.terminate()
-        for conn in self._conns:
-            try:
-                conn.send(("close", ()))
-            except OSError:
-                pass
-        for proc in self._procs:
-            proc.join(timeout=10)
-            if proc.is_alive():
-                proc.kill()
+        # stopped or failed: the environments stop too, in the middle of a call (and clean up)
+        for child in self._children:
+            child.ask_to_stop(terminate=exc[0] is not None)
+        for child in self._children:
+            child.wait()
 
     def _call(self, method: str, payloads: list[tuple]) -> list[Any]:
-        conns = self._conns[: len(payloads)]
-        for conn, payload in zip(conns, payloads, strict=True):
-            conn.send((method, payload))
-        answers = []
-        for conn in conns:
-            try:
-                status, value = conn.recv()
-            except EOFError:
-                raise RuntimeError(f"an environment process died during {method}") from None
-            answers.append((status, value))
-        for status, value in answers:
-            if status == "error":
-                error, trace = value
-                error.add_note(f"in the environment process:\n{trace}")
-                raise error
-        return [value for _, value in answers]
+        children = self._children[: len(payloads)]
+        for child, payload in zip(children, payloads, strict=True):
+            child.send(method, *payload)
+        # every answer is read before any error is raised: no pipe is left with one pending
+        answers = [child.answer(method) for child in children]
+        return [result(answer) for answer in answers]
 
 
 class RayEnvs(_RemoteEnvs):
@@ -275,13 +232,7 @@ class _RaySlot:
     """An `EnvSlot` as a Ray actor, reporting progress to the sweep's Ray queue."""
 
     def __init__(self, args: tuple, progress_queue: Any) -> None:
-        phase, scenario = args[2], args[1]
-
-        def progress(episode: int, t: float | None) -> None:
-            if progress_queue is not None:
-                progress_queue.put((phase, scenario, episode, t))
-
-        self.slot = EnvSlot(*args, progress=progress)
+        self.slot = _queued_slot(args, progress_queue)
 
     def reset(self, seed: int, episode: int, record: bool) -> Observation:
         return self.slot.reset(seed, episode, record)
