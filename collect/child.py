@@ -69,6 +69,7 @@ class Child:
         )
         self._proc.start()
         theirs.close()
+        self._unread = 0  # answers sent and not read yet (one a call, more if one was interrupted)
 
     @property
     def alive(self) -> bool:
@@ -80,10 +81,17 @@ class Child:
             self._conn.send((method, payload))
         except OSError:
             raise ChildDied(f"the child process ended before {method}") from None
+        self._unread += 1
 
     def answer(self, method: str) -> Answer:
+        """The answer to the last `send`. Those to calls interrupted before their answer was read
+        (Ctrl-C in this process: the child ignores it and answers) are read first, and dropped."""
         try:
-            return self._conn.recv()
+            while True:
+                answer = self._conn.recv()
+                self._unread -= 1
+                if self._unread == 0:
+                    return answer
         except (EOFError, OSError):
             raise ChildDied(
                 f"the child process died during {method} (a script that starts one needs the "

@@ -44,7 +44,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium
 import numpy as np
@@ -155,7 +155,7 @@ class RingEnv(ParallelEnv):
         baselines: bool = True,
         twins: TwinRecorder | None = None,
         progress: Progress | None = None,
-        process: bool | str = "auto",
+        process: bool | Literal["auto"] = "auto",
     ) -> None:
         if process not in (True, False, "auto"):
             raise ValueError(f"process {process!r}: must be 'auto', True or False")
@@ -181,8 +181,8 @@ class RingEnv(ParallelEnv):
         )
         self.state_space = spaces.Box(-1.0, top, (STATE_FEATURES * n,), np.float32)
         self.process = process
-        where = ProcessSim if process is True else RingSim
-        self.sim = where(profile, scenario, profile.episode_s(phase), controlled=controlled)
+        self._sim_args = (profile, scenario, profile.episode_s(phase), controlled)
+        self.sim = (ProcessSim if process is True else RingSim)(*self._sim_args)
         self.episode = -1  # the current episode's number (its lake episode when recording)
         self.episode_seed: int | None = None  # the current episode's seed
         self._seeds: int | None = None  # the last seed given to reset, counted on by those after
@@ -267,9 +267,7 @@ class RingEnv(ParallelEnv):
         if self.process == "auto" and type(self.sim) is RingSim and simulation_holder() is not None:
             # another environment's episode is live in this process's libsumo: this one moves
             # to a process of its own, for the environment's life
-            sim = self.sim
-            self.sim = ProcessSim(sim.profile, sim.scenario, self.profile.episode_s(self.phase),
-                                  controlled=sim.controlled)  # fmt: skip
+            self.sim = ProcessSim(*self._sim_args)
         try:
             state = self.sim.reset(self.episode_seed)
             self._rows = StepRows(

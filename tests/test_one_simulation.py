@@ -7,6 +7,7 @@ sees what it would see alone, hash for hash; so two environments stepped alterna
 from __future__ import annotations
 
 import dataclasses
+import io
 from pathlib import Path
 
 import gymnasium
@@ -16,6 +17,7 @@ from pettingzoo.test import parallel_seed_test
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import ringlake  # noqa: F401 - registers ringlake/Ring-v0
+from collect.child import Child, ChildDied
 from collect.env import Observation, RingEnv
 from collect.mdp import random_valid
 from collect.profile import Profile, load_profile
@@ -208,3 +210,15 @@ def test_sb3_dummy_vec_env_with_two_copies_sees_what_each_copy_sees_alone() -> N
     seen = np.stack(seen, axis=1)
     assert np.array_equal(seen[0], expected[0]) and np.array_equal(seen[1], expected[1])
     vec.close()
+
+
+def test_a_child_answers_each_call_after_one_was_interrupted() -> None:
+    """A call interrupted in this process (Ctrl-C) before its answer was read leaves that answer
+    in the pipe: the next call reads past it, to its own."""
+    child = Child(io.StringIO, ())
+    child.send("write", "ring")  # its answer (4, the characters written) never read
+    assert child.call("getvalue") == "ring"
+    assert child.call("write", "lake") == 4
+    child.stop()
+    with pytest.raises(ChildDied):
+        child.call("getvalue")
