@@ -215,7 +215,7 @@ def simulation_holder() -> RingSim | None:
     """The RingSim whose live episode this process's libsumo runs, if any: one that nothing
     references any more (dropped, perhaps in a reference cycle) is collected and is none."""
     if _holder is not None and _holder() is not None:
-        gc.collect()  # only here, where another episode seems live: a collection costs ~10 ms
+        gc.collect()  # only where another episode seems live: ~0.1 s with torch loaded
     return _holder() if _holder is not None else None
 
 
