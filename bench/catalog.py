@@ -99,11 +99,16 @@ def growth_figures(lake: Path) -> list[dict[str, Any]]:
     ]
 
 
-def main(argv: list[str] | None = None) -> None:
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of `python -m bench.catalog` (`main` runs what it parses)."""
     parser = argparse.ArgumentParser(prog="python -m bench.catalog", description=__doc__)
     parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
     parser.add_argument("--record", action="store_true", help="merge into reports/bench.json")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
     figures = growth_figures(lake_root(args.lake))
     print_figures(figures)
     if args.record:

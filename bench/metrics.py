@@ -172,12 +172,17 @@ def bench_metrics(lake: Path, repeats: int = 3) -> list[dict[str, Any]]:
     return figures
 
 
-def main(argv: list[str] | None = None) -> None:
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of `python -m bench.metrics` (`main` runs what it parses)."""
     parser = argparse.ArgumentParser(prog="python -m bench.metrics", description=__doc__)
     parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--record", action="store_true", help="merge into reports/bench.json")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
     figures = bench_metrics(lake_root(args.lake), args.repeats)
     print_figures(figures)
     if args.record:

@@ -173,8 +173,8 @@ def _collect(
     return 1 if summary.failures else 0
 
 
-@interruptible
-def main(argv: list[str] | None = None) -> int:
+def parser() -> OneLineParser:
+    """The argument parser of `python -m collect` (`main` runs what it parses)."""
     parser = OneLineParser(prog="python -m collect", description="ringlake collection")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser(
@@ -248,8 +248,13 @@ outcome; one markdown table on stdout (and in --out). Nothing is written into a 
     audit.add_argument("--settings", help="comma-separated request settings (default: all)")
     audit.add_argument("--cuts", help="comma-separated ring cuts (default: all)")
     audit.add_argument("--out", help="also write the table to this file")
+    return parser
+
+
+@interruptible
+def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(argv)
+    args = parser().parse_args(argv)
     if args.command == "verify":
         return verify_command(args)
     if args.command == "audit":

@@ -114,7 +114,8 @@ def ppo_update(agent: Agent, optimizer: torch.optim.Optimizer, batch: dict, args
     return float(loss.detach())
 
 
-def main(argv: list[str] | None = None) -> dict[str, Any]:
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of this example (`main` runs what it parses)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="smoke")
     parser.add_argument("--scenario", default="d25_av50")
@@ -130,7 +131,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--clip", type=float, default=0.2)
     parser.add_argument("--vf-coef", type=float, default=0.5)
     parser.add_argument("--ent-coef", type=float, default=0.01)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args = parser().parse_args(argv)
 
     profile = load_profile(args.profile)
     torch.manual_seed(args.seed)

@@ -82,7 +82,8 @@ def evaluate(model: DQN, env: RingEnv, episodes: int) -> list[float]:
     return means
 
 
-def main(argv: list[str] | None = None) -> dict[str, Any]:
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of this example (`main` runs what it parses)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="smoke", help="a profile name (default smoke)")
     parser.add_argument("--scenario", default="d25_av50", help="default d25_av50")
@@ -93,7 +94,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--run", default="sb3_smoke")
     parser.add_argument("--compare-with", help="a run of the lake (default: --run itself)")
     parser.add_argument("--seed", type=int, default=1)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args = parser().parse_args(argv)
 
     profile = load_profile(args.profile)
     torch.set_num_threads(profile.dqn.torch_threads)  # as the built-in DQN: small nets, 2 cores

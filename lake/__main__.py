@@ -129,8 +129,8 @@ def _shell(con: duckdb.DuckDBPyConnection, lake: Path) -> int:
             buffer = ""
 
 
-@interruptible
-def main(argv: list[str] | None = None) -> int:
+def parser() -> OneLineParser:
+    """The argument parser of `python -m lake` (`main` runs what it parses)."""
     # --lake before or after the command: `python -m lake --lake L check` = `... check --lake L`
     lake_option = argparse.ArgumentParser(add_help=False)
     lake_option.add_argument(
@@ -196,7 +196,12 @@ relations of queries.""",
             "ringlake shell --lake data/lake",
         ),
     )
-    args = parser.parse_args(argv)
+    return parser
+
+
+@interruptible
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     lake = lake_root(getattr(args, "lake", None))
     if lake.exists() and not lake.is_dir():
         return _error(f"--lake {lake}: a file, not a lake folder")

@@ -100,8 +100,8 @@ def summary_command(args: argparse.Namespace) -> int:
     return 0
 
 
-@interruptible
-def main(argv: list[str] | None = None) -> int:
+def parser() -> OneLineParser:
+    """The argument parser of `python -m queries` (`main` runs what it parses)."""
     parser = OneLineParser(prog="python -m queries", description="ringlake queries")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -162,8 +162,12 @@ a table, or --json / --markdown.""",
     )
     game.add_argument("--json", action="store_true", help="one JSON object instead of a table")
     game.set_defaults(func=game_command)
+    return parser
 
-    args = parser.parse_args(argv)
+
+@interruptible
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
     return args.func(args)
 

@@ -98,7 +98,8 @@ def _error(message: str) -> int:
     return USAGE_ERROR
 
 
-def main(argv: list[str] | None = None) -> int:
+def parser() -> OneLineParser:
+    """The argument parser of `ringlake compare` (`main` runs what it parses)."""
     parser = OneLineParser(
         prog="ringlake compare",
         description=HELP,
@@ -127,7 +128,11 @@ def main(argv: list[str] | None = None) -> int:
         "--all-columns", action="store_true", help="every column in the table (csv, json and "
         "parquet always hold every column)",
     )  # fmt: skip
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     try:
         runs = [check_name("--run", r) for r in args.run]
         output = check_output(args.format, args.output)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
+from types import ModuleType
 
 import duckdb
 
@@ -29,16 +29,17 @@ from lake.layout import COMMIT_TABLE, delta_log_dir
 from lake.schema import lake_root
 from queries.install import APPENDABLE, code_stamp, install
 
-# command -> (the package CLI's main, the arguments put before the user's)
-PASS_THROUGH: dict[str, tuple[Callable[[list[str]], int | None], list[str]]] = {
-    "audit": (collect.__main__.main, ["audit"]),
-    "sql": (lake.__main__.main, ["sql"]),
-    "shell": (lake.__main__.main, ["shell"]),
-    "check": (lake.__main__.main, ["check"]),
-    "summary": (queries.__main__.main, ["summary"]),
-    "compare": (queries.run_compare.main, []),
-    "report": (viz.__main__.main, ["report"]),
-    "replay": (viz.__main__.main, ["replay"]),
+# command -> (the module whose `main` runs it and whose `parser()` reads its arguments, the
+# arguments put before the user's)
+PASS_THROUGH: dict[str, tuple[ModuleType, list[str]]] = {
+    "audit": (collect.__main__, ["audit"]),
+    "sql": (lake.__main__, ["sql"]),
+    "shell": (lake.__main__, ["shell"]),
+    "check": (lake.__main__, ["check"]),
+    "summary": (queries.__main__, ["summary"]),
+    "compare": (queries.run_compare, []),
+    "report": (viz.__main__, ["report"]),
+    "replay": (viz.__main__, ["replay"]),
 }
 USAGE_ERROR = 2
 
@@ -82,6 +83,40 @@ def catalog(lake: str | None, as_of: int | None = None, full: bool = False) -> i
     return 0
 
 
+def catalog_parser() -> OneLineParser:
+    """The argument parser of `ringlake catalog`."""
+    parser = OneLineParser(
+        prog="ringlake catalog",
+        **usage(
+            "Bring <lake>/catalog.duckdb up to date: the lake's own views (at the latest\n"
+            "version, or --as-of), then the relations of queries, computing only the rows of\n"
+            "episodes committed since the last build (--full: all; a changed profile or code:\n"
+            "all, and it says so). `ringlake collect` does it at its end.",
+            "ringlake catalog --lake data/lake",
+            "ringlake catalog --lake data/lake --as-of 40",
+        ),
+    )
+    parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
+    parser.add_argument(
+        "--as-of", type=int, help="pin the catalog to this table version (default: latest)"
+    )
+    parser.add_argument(
+        "--full", action="store_true", help="recompute every episode's rows, not only new ones"
+    )
+    return parser
+
+
+def parser_of(command: str) -> tuple[OneLineParser, list[str]]:
+    """The parser that reads `ringlake COMMAND ...`'s arguments, and the arguments `main` puts
+    before them: a command line checked without running it (tests/test_docs_commands.py)."""
+    if command == "collect":
+        return collect.__main__.parser(), ["run"]
+    if command == "catalog":
+        return catalog_parser(), []
+    module, prefix = PASS_THROUGH[command]
+    return module.parser(), prefix
+
+
 @interruptible
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -105,28 +140,10 @@ def main(argv: list[str] | None = None) -> int:
             return code
         return catalog(_lake_of(rest)) or code
     if command == "catalog":
-        parser = OneLineParser(
-            prog="ringlake catalog",
-            **usage(
-                "Bring <lake>/catalog.duckdb up to date: the lake's own views (at the latest\n"
-                "version, or --as-of), then the relations of queries, computing only the rows of\n"
-                "episodes committed since the last build (--full: all; a changed profile or code:\n"
-                "all, and it says so). `ringlake collect` does it at its end.",
-                "ringlake catalog --lake data/lake",
-                "ringlake catalog --lake data/lake --as-of 40",
-            ),
-        )
-        parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
-        parser.add_argument(
-            "--as-of", type=int, help="pin the catalog to this table version (default: latest)"
-        )
-        parser.add_argument(
-            "--full", action="store_true", help="recompute every episode's rows, not only new ones"
-        )
-        args = parser.parse_args(rest)
+        args = catalog_parser().parse_args(rest)
         return catalog(args.lake, args.as_of, args.full)
-    run, prefix = PASS_THROUGH[command]
-    return run([*prefix, *rest]) or 0
+    module, prefix = PASS_THROUGH[command]
+    return module.main([*prefix, *rest]) or 0
 
 
 if __name__ == "__main__":

@@ -118,8 +118,8 @@ def cmd_columns(args: argparse.Namespace) -> int:
     return 0
 
 
-@interruptible
-def main(argv: list[str] | None = None) -> int:
+def parser() -> OneLineParser:
+    """The argument parser of `python -m viz` (`main` runs what it parses)."""
     parser = OneLineParser(prog="python -m viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -191,8 +191,12 @@ def main(argv: list[str] | None = None) -> int:
         ),
     )
     columns.set_defaults(func=cmd_columns)
+    return parser
 
-    args = parser.parse_args(argv)
+
+@interruptible
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     try:
         return args.func(args)
     except FileNotFoundError as e:  # no catalog: say how to build one
