@@ -80,7 +80,8 @@ NOT_RUN = {
     "tensorboard": "a server until Ctrl-C; its --logdir is checked against the smoke run's",
     "bench": "`make bench`: benchmarks of minutes each, on their own lake",
 }
-# options with which a command of RUN_ON_SMOKE_LAKE cannot run in a test, with the reason
+# options with which a command of RUN_ON_SMOKE_LAKE is only checked, with the reason (as is one
+# whose argument the shell computes: `ringlake sql "$(cat FILE)"`)
 NOT_RUN_WITH = {"--serve": "serves the replay's web viewer until Ctrl-C"}
 SMOKE_RUN = "smoke"
 # the smoke profile's scenarios, which a documented run is mapped onto (collect/profiles/smoke.toml)
@@ -350,6 +351,7 @@ def commands_in(text: str, name: str) -> list[DocCommand]:
                 shapes = forms(segment)
                 if shapes and invocation(shapes[0]) is not None:
                     shown = " ".join(w.text if isinstance(w, Op) else w for w in segment)
+                    shown = shown.replace("[ ", "[").replace(" ]", "]")
                     found.append(DocCommand(name, number, shown, tuple(shapes)))
     return found
 
@@ -619,7 +621,21 @@ def _runs(inv: Invocation) -> bool:
     return inv.how == "tensorboard" or ("--help" not in inv.argv and kind(inv) in RUN_ON_SMOKE_LAKE)
 
 
-RUNNABLE = [c for c in COMMANDS if any(_runs(inv) for inv in _first_invocations(c))]
+def _not_run_because(form: tuple[str, ...]) -> str | None:
+    """Why a command of RUN_ON_SMOKE_LAKE is only checked, if it is (NOT_RUN_WITH)."""
+    for option, why in NOT_RUN_WITH.items():
+        if option in form:
+            return f"{option}: {why}"
+    if any("$(" in w or "`" in w for w in form):
+        return "the shell computes an argument (`$(cat FILE)`)"
+    return None
+
+
+RUNNABLE = [
+    c
+    for c in COMMANDS
+    if not _not_run_because(c.forms[0]) and any(_runs(inv) for inv in _first_invocations(c))
+]
 
 
 def on_smoke_lake(
@@ -643,7 +659,21 @@ def on_smoke_lake(
     return done
 
 
-PASSED: set[tuple] = set()  # the command lines that ran (where, what, the lake's copy or not)
+PASSED: set[tuple] = set()  # what the commands that ran did (_what_it_does)
+
+
+def _what_it_does(
+    inv: Invocation, parser: argparse.ArgumentParser, argv: list[str], lake: Path, out: Path
+) -> tuple:
+    """The command's parsed arguments, with the defaults it resolves on the smoke lake (no
+    --lake: $RINGLAKE_LAKE; no --run: the lake's only run) and outputs relative to `out`: two
+    documented commands that do the same run once."""
+    args = vars(parser.parse_args(argv))
+    for name, default in (("lake", lake), ("run", SMOKE_RUN)):
+        if args.get(name, ...) is None:
+            args[name] = str(default)
+    shown = {k: str(v).replace(f"{out}/", "") for k, v in args.items()}
+    return (inv.how, inv.target, *sorted(shown.items()))
 
 
 def _main(inv: Invocation) -> Callable[[list[str]], int | None]:
@@ -660,11 +690,6 @@ def test_documented_command_runs_on_the_smoke_lake(
 ) -> None:
     """The command's first form exits 0 on the smoke lake (the module docstring's second tier)."""
     form = command.forms[0]
-    for option, why in NOT_RUN_WITH.items():
-        if option in form:
-            pytest.skip(f"{option}: {why}")
-    if any("$(" in w or "`" in w for w in form):
-        pytest.skip("the shell computes an argument; its arguments are checked")
     lake = smoke_lake
     monkeypatch.setattr(sys, "stdin", io.StringIO(""))  # `ringlake shell`: at once end of input
     for inv in _first_invocations(command):
@@ -680,17 +705,12 @@ def test_documented_command_runs_on_the_smoke_lake(
         if kind(inv) in WRITES_INTO_THE_LAKE and lake == smoke_lake:
             lake = tmp_path / "lake"
             shutil.copytree(smoke_lake, lake)
-        parser, argv = parser_and_argv(inv)
-        argv = on_smoke_lake(parser, fill(parser, argv)[0], lake, tmp_path)
-        if inv.how == "ringlake":  # back to `ringlake COMMAND ...` from the parser's arguments
-            argv = [inv.argv[0], *argv[len(parser_and_argv(inv)[1]) - len(inv.argv) + 1 :]]
-        same = (
-            inv.how,
-            inv.target,
-            lake == smoke_lake,
-            *(w.replace(str(tmp_path), "") for w in argv),
-        )
-        if same in PASSED:  # the same command line, documented twice: it ran once
+        parser, given = parser_and_argv(inv)
+        argv = on_smoke_lake(parser, fill(parser, given)[0], lake, tmp_path)
+        same = _what_it_does(inv, parser, argv, lake, tmp_path)
+        if inv.how == "ringlake":  # `ringlake COMMAND ...` again, without the parser's prefix
+            argv = [inv.argv[0], *argv[len(given) - len(inv.argv) + 1 :]]
+        if same in PASSED:  # the same command, documented twice: it ran once
             continue
         monkeypatch.chdir(tmp_path)  # default outputs (reports/) land here
         monkeypatch.setenv("RINGLAKE_LAKE", str(lake))
