@@ -4,14 +4,15 @@ Which lines are commands (read from the files at test time, so a new section is 
 - Only fenced code blocks (``` or ~~~) are read. A block whose language tag names a language
   other than the shell's (python, sql, toml, json, text, ...) holds no commands; an untagged
   block or one tagged sh, bash, shell, console or shell-session is read as shell, line by line.
-- A line is a command if, after a `$ ` prompt, `nice -n N` and `NAME=value` assignments, it
+- A line is a command if, after a `$ ` prompt (in a block with prompts, a line without one is
+  output), `nice -n N` and `NAME=value` assignments, it
   starts with `ringlake` (or .venv/bin/ringlake), `python -m <a module of this project>` (any
   python: python3, .venv/bin/python; `python -m ringlake X` is `ringlake X`), `python
   examples/<script>.py`, `make <target>` or `tensorboard`. Anything else (`git`, `cp`, `ray
   start`, `python -c`, `rerun`, a tree listing, a TOML table or a program's output in an
   untagged block) is not one: its words start no command.
 - A trailing backslash joins the next line, as does a quote left open (a multi-line SQL
-  string); an indented line that starts with `[` or `-` continues the command above it (a
+  string); an indented line that starts with `[` or `--` continues the command above it (a
   usage synopsis wrapped over lines); `#` outside quotes starts a comment; `&&`, `;` and a
   spaced `|` (a pipe) separate commands; `> FILE` redirections are dropped.
 - A synopsis (`ringlake summary --run R [--json | --markdown]`, `--profile demo|smoke|FILE.toml`)
@@ -90,6 +91,7 @@ WRITES_INTO_THE_LAKE = {"catalog"}  # these run on a copy of the smoke lake
 OUTPUT_OPTIONS = {"--out", "--output"}
 PLACEHOLDER = re.compile(r"\.\.\.|<[^>]+>|[A-Z][A-Z0-9_]*(:[A-Z0-9_]+)?(\.[a-z]+)?")
 SCENARIO = re.compile(r"d\d+_av\d+")
+PROMPT = re.compile(r"^\s*\$ ")
 
 
 # --- reading the commands out of the markdown ------------------------------------------------
@@ -190,17 +192,20 @@ def logical_lines(lines: list[str], first: int) -> list[tuple[int, str]]:
     out: list[tuple[int, str]] = []
     pending: str | None = None
     start = first
+    prompted = any(PROMPT.match(line) for line in lines)  # the other lines are output
     for number, line in enumerate(lines, first):
         stripped = line.lstrip()
         if pending is not None:  # a backslash or an open quote continues the line
             pending += ("\n" if scan(pending)[1] else " ") + line
-        elif out and line[:1].isspace() and stripped[:1] in ("[", "-"):
+        elif out and line[:1].isspace() and (stripped[:1] == "[" or stripped[:2] == "--"):
             start, pending = out.pop()  # a wrapped synopsis
             pending += " " + stripped
         elif out and line[:1].isspace() and stripped.startswith("#"):
             continue  # a comment under a command, which may go on below it
+        elif prompted and not PROMPT.match(line):
+            continue
         else:
-            start, pending = number, re.sub(r"^\s*\$ ", "", line)
+            start, pending = number, PROMPT.sub("", line)
         _, open_quote, comment = scan(pending)
         if open_quote:
             continue
@@ -736,8 +741,12 @@ select * from pareto()
 ```python
 import ringlake
 ```
+```console
+$ ringlake check
+ringlake check: 26 episodes, 527460 rows: ok   # output, not a command
 ```
-$ ringlake sql "select 1" | head -3   # a pipe: only ringlake's side is a command
+```
+ringlake sql "select 1" | head -3   # a pipe: only ringlake's side is a command
 git pull && .venv/bin/python -m queries game --rho-hv 30 \\
     --rho-av 60 > game.txt
 ringlake summary --lake L --run R [--json | --markdown] [--window equilibrium|loaded]
@@ -757,9 +766,10 @@ python -c 'import ringlake'
 def test_the_commands_of_a_document_are_read_as_a_shell_would() -> None:
     commands = commands_in(EXAMPLE_DOC, "example.md")
     assert [(c.line, c.forms) for c in commands] == [
-        (8, (("ringlake", "sql", "select 1"),)),
-        (9, ((".venv/bin/python", "-m", "queries", "game", "--rho-hv", "30", "--rho-av", "60"),)),
-        (11, (
+        (8, (("ringlake", "check"),)),
+        (12, (("ringlake", "sql", "select 1"),)),
+        (13, ((".venv/bin/python", "-m", "queries", "game", "--rho-hv", "30", "--rho-av", "60"),)),
+        (15, (
             ("ringlake", "summary", "--lake", "L", "--run", "R"),
             ("ringlake", "summary", "--lake", "L", "--run", "R", "--json"),
             ("ringlake", "summary", "--lake", "L", "--run", "R", "--markdown"),
@@ -767,11 +777,11 @@ def test_the_commands_of_a_document_are_read_as_a_shell_would() -> None:
             ("ringlake", "summary", "--lake", "L", "--run", "R", "--window", "loaded"),
             ("ringlake", "summary", "--lake", "L", "--run", "R", "--idm-run", "idm"),
         )),
-        (13, (("ringlake", "sql", "--lake", "L",
+        (17, (("ringlake", "sql", "--lake", "L",
                "select run,\n  count(*) from episodes group by run"),)),
-        (15, (("nice", "-n", "10", "ringlake", "collect", "--profile", "demo"),
+        (19, (("nice", "-n", "10", "ringlake", "collect", "--profile", "demo"),
               ("nice", "-n", "10", "ringlake", "collect", "--profile", "FILE.toml"))),
-        (20, (("make", "report"), ("make", "report", "LAKE=..."))),
+        (24, (("make", "report"), ("make", "report", "LAKE=..."))),
     ]  # fmt: skip
 
 
