@@ -5,10 +5,10 @@ Which lines are commands (read from the files at test time, so a new section is 
   other than the shell's (python, sql, toml, json, text, ...) holds no commands; an untagged
   block or one tagged sh, bash, shell, console or shell-session is read as shell, line by line.
 - A line is a command if, after a `$ ` prompt (in a block with prompts, a line without one is
-  output), `nice -n N` and `NAME=value` assignments, it
-  starts with `ringlake` (or .venv/bin/ringlake), `python -m <a module of this project>` (any
-  python: python3, .venv/bin/python; `python -m ringlake X` is `ringlake X`), `python
-  examples/<script>.py`, `make <target>` or `tensorboard`. Anything else (`git`, `cp`, `ray
+  output), `nice -n N` and `NAME=value` assignments, it starts with `ringlake` (or
+  .venv/bin/ringlake), `python -m <a module of this project>` (any python: python3,
+  .venv/bin/python; `python -m ringlake X` is `ringlake X`), `python examples/<script>.py`,
+  `make <target>` or `tensorboard`. Anything else (`git`, `cp`, `ray
   start`, `python -c`, `rerun`, a tree listing, a TOML table or a program's output in an
   untagged block) is not one: its words start no command.
 - A trailing backslash joins the next line, as does a quote left open (a multi-line SQL
@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import importlib
 import importlib.util
 import io
@@ -74,7 +75,7 @@ NOT_RUN = {
     "PROFILE=repro`; tests/conftest.py collects the smoke profile once",
     "run": "`python -m collect run`: as collect",
     "audit": "the physics audit simulates minutes per scenario (tests/test_audit.py runs it small)",
-    "verify": "re-simulates a committed episode with SUMO (tests/test_lake.py runs it)",
+    "verify": "re-simulates a committed episode with SUMO (tests/test_training.py runs it)",
     "examples/sb3_ring.py": "trains Stable-Baselines3 for minutes (tests/test_agents.py runs it "
     "with 200 steps)",
     "examples/ppo_ring.py": "trains PPO for minutes (tests/test_env.py runs it with 2 episodes)",
@@ -355,7 +356,9 @@ def commands_in(text: str, name: str) -> list[DocCommand]:
             for segment in segments(scan(line)[0]):
                 shapes = forms(segment)
                 if shapes and invocation(shapes[0]) is not None:
-                    shown = " ".join(w.text if isinstance(w, Op) else w for w in segment)
+                    shown = " ".join(
+                        w.text if isinstance(w, Op) else shlex.quote(w) for w in segment
+                    )
                     shown = shown.replace("[ ", "[").replace(" ]", "]")
                     found.append(DocCommand(name, number, shown, tuple(shapes)))
     return found
@@ -470,23 +473,14 @@ def fill(parser: argparse.ArgumentParser | None, argv: list[str]) -> tuple[list[
 
 def parse(parser: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace | None:
     """The parsed arguments (None for --help); a refusal fails with the parser's own line."""
-    stderr, stdout = io.StringIO(), io.StringIO()
+    stderr = io.StringIO()
     try:
-        with _redirect(stdout, stderr):
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(stderr):
             return parser.parse_args(argv)
     except SystemExit as e:
         if e.code == 0:
             return None
         raise AssertionError(f"does not parse: {stderr.getvalue().strip()}") from None
-
-
-def _redirect(stdout: io.StringIO, stderr: io.StringIO):
-    import contextlib
-
-    stack = contextlib.ExitStack()
-    stack.enter_context(contextlib.redirect_stdout(stdout))
-    stack.enter_context(contextlib.redirect_stderr(stderr))
-    return stack
 
 
 REPO_FOLDERS = {p.name for p in ROOT.iterdir() if (p / "__init__.py").exists()} | {
@@ -577,9 +571,6 @@ def check(inv: Invocation) -> list[Invocation]:
     return []
 
 
-COMMANDS = doc_commands()
-
-
 def check_command(command: DocCommand) -> None:
     """Check every form of a documented command, and the commands its make recipes run; fail
     with where it is and why."""
@@ -623,7 +614,12 @@ def _first_invocations(command: DocCommand) -> list[Invocation]:
 
 
 def _runs(inv: Invocation) -> bool:
-    return inv.how == "tensorboard" or ("--help" not in inv.argv and kind(inv) in RUN_ON_SMOKE_LAKE)
+    if inv.how == "tensorboard":
+        return True
+    try:
+        return "--help" not in inv.argv and kind(inv) in RUN_ON_SMOKE_LAKE
+    except ImportError:  # a module that is not there: test_documented_command_is_current fails
+        return False
 
 
 def _not_run_because(form: tuple[str, ...]) -> str | None:
@@ -675,7 +671,7 @@ def _what_it_does(
     documented commands that do the same run once."""
     args = vars(parser.parse_args(argv))
     for name, default in (("lake", lake), ("run", SMOKE_RUN)):
-        if args.get(name, ...) is None:
+        if args.get(name) is None:
             args[name] = str(default)
     shown = {k: str(v).replace(f"{out}/", "") for k, v in args.items()}
     return (inv.how, inv.target, *sorted(shown.items()))
