@@ -276,7 +276,7 @@ def time_space(ctx: Context) -> Figure | Missing:
     if phase == "eval":  # beside its no-control twin, the baseline episode with the same seed
         twin = ctx.one(
             "select twin_episode from twins where run = ? and scenario = ? and phase = 'eval' "
-            "and twin_phase = 'baseline' and episode = ?",
+            "and twin_run = run and twin_phase = 'baseline' and episode = ?",
             [ctx.run, scenario, episode],
         )
         if twin is not None:

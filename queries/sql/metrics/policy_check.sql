@@ -66,6 +66,7 @@ paired as (
             and w.phase = d.phase
             and w.scenario = d.scenario
             and w.episode = d.episode
+            and w.twin_run = d.run
             and w.twin_phase in ('keep', 'random', 'seek')
     inner join per_episode as c
         on
@@ -95,7 +96,7 @@ same_hashes as (
             and k.phase = w.twin_phase
             and k.scenario = w.scenario
             and k.episode = w.twin_episode
-    where w.phase in ('eval', 'random') and w.twin_phase = 'keep'
+    where w.phase in ('eval', 'random') and w.twin_run = w.run and w.twin_phase = 'keep'
     group by w.run, w.scenario
 ),
 

@@ -52,6 +52,7 @@ paired as (
             and w.phase = d.phase
             and w.scenario = d.scenario
             and w.episode = d.episode
+            and w.twin_run = d.run
             and w.twin_phase = against
     left join per_vehicle as c
         on

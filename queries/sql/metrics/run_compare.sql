@@ -4,7 +4,7 @@
 -- `random`, `seek`, or its `baseline` (no control). Every ordered pair of arms of `runs` (a list
 -- of run names; null: every run) with at least one twin pair gives a row per scenario and class:
 --
--- - n_pairs: twin pairs (below); speed_a_mps, speed_b_mps: the mean over them of each episode's
+-- - n_pairs: twin pairs (`twins`); speed_a_mps, speed_b_mps: the mean over them of each episode's
 --   mean speed of the class [m/s] at t >= from_s (default: each run's `sim.loading_s`, `config`);
 --   speed_diff_mps: the mean paired difference a - b, speed_diff_se_mps its standard error
 --   (sample standard deviation of the differences / sqrt(n_pairs)), speed_t = diff / se, the
@@ -102,25 +102,31 @@ arm_episodes as (
     from episode_values
 ),
 
-twins as (
-    -- THE TWIN DEFINITION of this comparison (its one place): two evaluation episodes are twins
-    -- when they have the same scenario and the same seed, whatever their runs and phases (the
-    -- seed fixes SUMO's randomness and the vehicle draws: the same ring, the same vehicles, the
-    -- same maximum speeds, where the runs' `ring`, `vehicles` and `sim` agree; `same_ring`).
-    -- Within a run this is the pairing of `pareto`, `policy_check` and `test_twins_share_seed`:
-    -- an evaluation episode and its baseline and comparator twins share number and seed.
+pairs as (
+    -- the arms' episodes and their twins among them (`twins`: same scenario and seed, whatever
+    -- the runs and phases), a on the left
     select
-        ea.run as run_a,
-        ea.phase as phase_a,
-        eb.run as run_b,
-        eb.phase as phase_b,
-        ea.scenario,
-        ea.seed,
-        ea.episode as episode_a,
-        eb.episode as episode_b
-    from arm_episodes as ea
-    inner join arm_episodes as eb on ea.scenario = eb.scenario and ea.seed = eb.seed
-    where not (ea.run = eb.run and ea.phase = eb.phase)
+        t.run as run_a,
+        t.phase as phase_a,
+        t.twin_run as run_b,
+        t.twin_phase as phase_b,
+        t.scenario,
+        t.seed,
+        t.episode as episode_a,
+        t.twin_episode as episode_b
+    from twins as t
+    semi join arm_episodes as ea
+        on
+            t.run = ea.run
+            and t.phase = ea.phase
+            and t.scenario = ea.scenario
+            and t.episode = ea.episode
+    semi join arm_episodes as eb
+        on
+            t.twin_run = eb.run
+            and t.twin_phase = eb.phase
+            and t.scenario = eb.scenario
+            and t.twin_episode = eb.episode
 ),
 
 paired as (
@@ -138,7 +144,7 @@ paired as (
         vb.reward as reward_b,
         va.lane_changes as lane_changes_a,
         vb.lane_changes as lane_changes_b
-    from twins as t
+    from pairs as t
     inner join episode_values as va
         on
             t.run_a = va.run
@@ -195,7 +201,7 @@ windows as (
         t.episode_b,
         q.window_start_s as start_s,
         q.window_end_s as end_s
-    from twins as t
+    from pairs as t
     inner join equilibrium() as q
         on
             t.run_a = q.run

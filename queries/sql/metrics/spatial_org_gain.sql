@@ -33,7 +33,7 @@ baseline_twins as (
         episode,
         twin_episode
     from twins
-    where phase = 'eval' and twin_phase = 'baseline'
+    where phase = 'eval' and twin_run = run and twin_phase = 'baseline'
 ),
 
 final as (

@@ -11,7 +11,7 @@ with baseline_twins as (
         episode,
         twin_episode
     from twins
-    where twin_phase = 'baseline'
+    where twin_run = run and twin_phase = 'baseline'
 ),
 
 final as (
