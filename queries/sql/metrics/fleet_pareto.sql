@@ -5,6 +5,8 @@
 -- beside the HVs' verdict of `pareto` (HVs belong to no fleet). `pareto_efficient` is the
 -- fleet's and the HVs' together. n_av_rows counts the fleet's AV-timesteps sampled in eval; the
 -- fleets' add up to the scenario's. Speeds [m/s] and verdicts are null where `pareto`'s are.
+-- A fleet is a per-vehicle grouping, which the per-step relations (`step_stats`, `step_counts`,
+-- whose class sums `pareto` reads) sum away: this reads the per-row speeds of `step_features`.
 create or replace macro fleet_pareto(
     taus := parameter_defaults().taus,
     twin_window := parameter_defaults().twin_window,
@@ -32,7 +34,7 @@ fleet_rows as (
         s.scenario,
         v.fleet,
         s.speed_mps
-    from steps as s
+    from step_features() as s
     inner join windows as w using (run, phase, scenario, episode)
     inner join vehicle_fleets as v using (run, phase, scenario, episode, veh)
     where
@@ -48,8 +50,8 @@ fleet_speeds as (
         scenario,
         fleet,
         count(*) filter (where phase = 'eval') as n_av_rows,
-        avg(cast(speed_mps as double)) filter (where phase = 'eval') as fleet_eval_mps,
-        avg(cast(speed_mps as double)) filter (where phase = 'baseline') as fleet_baseline_mps
+        avg(speed_mps) filter (where phase = 'eval') as fleet_eval_mps,
+        avg(speed_mps) filter (where phase = 'baseline') as fleet_baseline_mps
     from fleet_rows
     group by all
 ),

@@ -11,7 +11,9 @@
 -- `policy_check`'s `keep_diff` or `random_diff`). Movers that gain while the others lose more is
 -- a self-interested policy whose lane changes pay off for the AVs that make them and cost the
 -- other AVs more. Without the comparator's twin episodes the groups are still given, with null
--- differences. (`per_vehicle` is materialised: both sides of the pairing read it once.)
+-- differences. (`per_vehicle` is materialised: both sides of the pairing read it once.) The
+-- pairing is per vehicle, which the per-step relations (`step_stats`) sum away: `per_vehicle`
+-- aggregates the per-row speeds, rewards and lane changes of `step_features`.
 create or replace macro policy_gain_split(
     against := parameter_defaults().against,
     from_s := null
@@ -26,7 +28,7 @@ with per_vehicle as materialized (
         avg(s.speed_mps) as speed_mps,
         sum(s.reward) as reward,
         count(*) filter (where s.lane_change <> 0) as lane_changes
-    from steps as s
+    from step_features() as s
     inner join config as c on s.run = c.run
     where
         s.phase in ('eval', against)
