@@ -8,6 +8,17 @@ twice: grown (only the 10 episodes' rows computed, `lake.growth`) and rebuilt in
 `catalog_rebuild_incremental_vs_full` is the first against the second in CPU time (user + system
 of the process, all of DuckDB's threads; steadier than wall time on a shared machine), beside the
 same in wall time.
+
+The base the run is added to. The figure is meant for a lake that grows by one run a day, where
+a rebuild pays for every earlier run; the bench lake is one run of 65 episodes, to which 10 are
+10/75 of the rows, so that even a grown build without any fixed cost would be 0.13 of a rebuild.
+So the base is the bench lake with its runs committed BASE_COPIES (4) more times under other
+names (`copy_runs`: the same files hard-linked, each episode committed to the Delta tables as
+the writer commits it, so the logs grow as a real lake's do; 325 episodes, 50.7 M rows, the lake
+after 32 such runs of 10): the bench takes the lake's own files rather than collecting more, which
+would lengthen `make bench` by a minute per 65 episodes and every other bench's lake with it. The
+same figures on the lake as it is (`_plain`, no copies) are measured first and recorded beside
+(`--copies 0` measures only those); `catalog_base_episodes` is the base's size.
 """
 
 from __future__ import annotations
@@ -18,6 +29,7 @@ import os
 import shutil
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +38,16 @@ import pyarrow.parquet as pq
 from bench.record import figure, print_figures, record_figures
 from lake import delta
 from lake.growth import Growth, grow_catalog
-from lake.layout import run_json_path
+from lake.layout import NETWORK_FILE, TABLES, run_json_path
 from lake.schema import STEPS, lake_root
-from lake.writer import EpisodeWriter, write_run
-from queries.install import APPENDABLE, code_stamp, install
+from lake.writer import EpisodeWriter, file_sha256, write_run
+from queries.install import APPENDABLE, code_stamp, install, install_tables
 
 ADDED_RUN = "bench_added"
 ADDED_EPISODES = 10
+# the lake's runs committed this many more times into the base the run is added to (the module
+# says why)
+BASE_COPIES = 4
 # the phases whose episodes an added run copies first: the ones the catalog's tables hold
 PHASE_ORDER = {"baseline": 0, "eval": 1}
 
@@ -73,38 +88,85 @@ def add_run(lake: Path, source: str, run: str, episodes: int = ADDED_EPISODES) -
     return len(records)
 
 
+def copy_runs(lake: Path, copies: int) -> int:
+    """Commit every committed episode of the lake's runs `copies` more times, each time as run
+    `<run>_copy<k>` with its run's profile: its files hard-linked (a data file holds no run,
+    the path does) and committed one episode at a time as the writer commits (steps, vehicles,
+    then the record that makes it committed); returns the episodes committed."""
+    records = delta.committed_files(lake, "episodes")
+    runs = sorted({f.run for f in records})
+    for k in range(1, copies + 1):
+        for run in runs:
+            recorded = run_json_path(lake, run)
+            network = recorded.parent / NETWORK_FILE
+            beside = {NETWORK_FILE: network.read_bytes()} if network.is_file() else None
+            profile = json.loads(recorded.read_text())["profile"]
+            write_run(lake, f"{run}_copy{k}", profile, beside)
+        for f in records:
+            g = replace(f, run=f"{f.run}_copy{k}")
+            for table in TABLES:
+                g.path(lake, table).parent.mkdir(parents=True, exist_ok=True)
+                os.link(f.path(lake, table), g.path(lake, table))
+            for table in ("steps", "vehicles", "episodes"):
+                path = g.path(lake, table)
+                delta.commit_file(lake, table, g, file_sha256(path), table == "episodes")
+    return copies * len(records)
+
+
 def _timed_build(lake: Path, full: bool) -> tuple[Growth, float, float]:
     t0, c0 = time.perf_counter(), time.process_time()
-    growth = grow_catalog(lake, install, APPENDABLE, code_stamp(), full=full)
+    growth = grow_catalog(
+        lake, install, APPENDABLE, code_stamp(), full=full, install_tables=install_tables
+    )
     return growth, time.perf_counter() - t0, time.process_time() - c0
 
 
-def growth_figures(lake: Path) -> list[dict[str, Any]]:
-    """Figures: the grown catalog's build against a full rebuild, CPU and wall time."""
+def growth_figures(lake: Path, copies: int = BASE_COPIES, suffix: str = "") -> list[dict[str, Any]]:
+    """Figures: the grown catalog's build against a full rebuild, CPU and wall time, on a copy
+    of the lake with its runs committed `copies` more times (`copy_runs`), and the base's size
+    in episodes; `suffix` ends their names."""
     runs = sorted(p.parent.name.removeprefix("run=") for p in lake.glob("runs/run=*/run.json"))
     if not runs:
         raise SystemExit(f"{lake}: no run to add a run from")
     with tempfile.TemporaryDirectory(prefix="ringlake-bench-") as tmp:
         copy = Path(tmp) / "lake"
         link_copy(lake, copy)
+        copy_runs(copy, copies)
+        base = len(delta.committed_files(copy, "episodes"))
         _timed_build(copy, full=True)  # the catalog before the run is added
         added = add_run(copy, runs[0], ADDED_RUN)
         grown, grown_s, grown_cpu_s = _timed_build(copy, full=False)
         if grown.full or grown.added != added:
             raise AssertionError(f"the catalog did not grow by {added} episodes: {grown}")
         _, full_s, full_cpu_s = _timed_build(copy, full=True)
+    name = "catalog_rebuild_incremental_vs_full" + suffix
+    goal = "<= 0.1" if not suffix else "-"
     return [
-        figure("catalog_rebuild_incremental_vs_full", grown_cpu_s, "s", full_cpu_s, "<= 0.1"),
-        figure("catalog_rebuild_incremental_vs_full_wall", grown_s, "s", full_s, "-"),
+        figure(name, grown_cpu_s, "s", full_cpu_s, goal),
+        figure(f"{name}_wall", grown_s, "s", full_s, "-"),
+        figure(f"catalog_base_episodes{suffix}", base, "episodes", base // (copies + 1), "-"),
     ]
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m bench.catalog", description=__doc__)
     parser.add_argument("--lake", help="lake root (default: $RINGLAKE_LAKE or data/lake)")
+    parser.add_argument(
+        "--copies",
+        type=int,
+        default=BASE_COPIES,
+        help=f"times the lake's runs are copied into the base (default {BASE_COPIES}; "
+        "0: the lake as it is, measured alone)",
+    )
     parser.add_argument("--record", action="store_true", help="merge into reports/bench.json")
     args = parser.parse_args(argv)
-    figures = growth_figures(lake_root(args.lake))
+    lake = lake_root(args.lake)
+    if args.copies < 0:
+        parser.error(f"--copies {args.copies}: must be 0 or more")
+    if args.copies == 0:
+        figures = growth_figures(lake, 0)
+    else:
+        figures = growth_figures(lake, 0, "_plain") + growth_figures(lake, args.copies)
     print_figures(figures)
     if args.record:
         record_figures(figures)

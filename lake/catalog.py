@@ -83,7 +83,14 @@ def view_sql(lake: Path, as_of: int | None = None) -> list[str]:
 
 def views_of(lake: Path, version: int | None, records: list[DataFile]) -> list[str]:
     """Statements defining the lake's views over the committed episodes' files `records` (all
-    of the episodes table's `version`, or some of them: `lake.growth`), and snapshot tables."""
+    of the episodes table's `version`), and snapshot tables."""
+    return lake_views(lake, records) + _snapshot_tables(lake, version, records)
+
+
+def lake_views(lake: Path, records: list[DataFile]) -> list[str]:
+    """Statements defining the lake's views over the committed episodes' files `records` (all
+    of a version's, or some of them: `lake.growth`), without the snapshot tables (which read
+    the other tables' Delta logs)."""
     # the views name files relative to the lake root: the session searches from there
     statements = [f"set file_search_path = {_quote(str(lake.resolve()))}"]
     for table in TABLES:
@@ -109,7 +116,6 @@ def views_of(lake: Path, version: int | None, records: list[DataFile]) -> list[s
             "cast(null as VARCHAR) as code_version, cast(null as timestamptz) as created_at, "
             "cast(null as JSON) as profile, cast(null as VARCHAR) as network_file where false"
         )
-    statements += _snapshot_tables(lake, version, records)
     return statements
 
 

@@ -31,7 +31,15 @@ from pathlib import Path
 
 import duckdb
 
-from lake.catalog import LakeError, _configure, _quote, build_catalog, snapshot, views_of
+from lake.catalog import (
+    LakeError,
+    _configure,
+    _quote,
+    build_catalog,
+    lake_views,
+    snapshot,
+    views_of,
+)
 from lake.layout import COMMIT_TABLE, catalog_path, is_lake
 from lake.publish import publish
 from lake.schema import SCHEMAS
@@ -102,11 +110,11 @@ def _recorded(path: Path) -> tuple[dict[str, str], set[str]] | None:
     return stamp, {p for (p,) in held}
 
 
-def _why_full(path: Path, stamp: dict[str, str], committed: set[str]) -> str | None:
-    """Why the catalog at `path` cannot grow into one of `stamp` and `committed`; None if it can."""
-    if not path.is_file():
-        return "no catalog yet"
-    recorded = _recorded(path)
+def _why_full(
+    recorded: tuple[dict[str, str], set[str]] | None, stamp: dict[str, str], committed: set[str]
+) -> str | None:
+    """Why the catalog that `_recorded` read as `recorded` cannot grow into one of `stamp` and
+    `committed`; None if it can."""
     if recorded is None:
         return "the catalog records no build stamp (built by `lake catalog` or an older ringlake)"
     old, held = recorded
@@ -132,12 +140,15 @@ def grow_catalog(
     code: str,
     as_of: int | None = None,
     full: bool = False,
+    install_tables: Callable[[duckdb.DuckDBPyConnection], None] | None = None,
 ) -> Growth:
     """(Re)write `<lake>/catalog.duckdb` with the relations `install` adds, computing only the
     rows of the episodes committed since it was built where it can (the module says when),
     else in full (`full` forces it). `appendable`: the tables `install` creates whose rows are
-    per episode; `code`: a stamp of what `install` computes (a change rebuilds in full).
-    LakeError if there is no lake at `lake`."""
+    per episode; `code`: a stamp of what `install` computes (a change rebuilds in full);
+    `install_tables`: what computes the new episodes' rows, the part of `install` that creates
+    its tables and what they read (default: `install`; the copied catalog has its macros and
+    views already). LakeError if there is no lake at `lake`."""
     lake = Path(lake)
     if not is_lake(lake):
         raise LakeError(f"{lake}: no lake here (no table and no run)")
@@ -149,8 +160,11 @@ def grow_catalog(
         why = "asked for (--full)"
     elif as_of is not None:
         why = f"pinned to version {as_of} (--as-of)"
+    elif not path.is_file():
+        why = "no catalog yet"
     else:
-        why = _why_full(path, stamp, set(committed))
+        recorded = _recorded(path)
+        why = _why_full(recorded, stamp, set(committed))
     if why is not None:
 
         def install_stamped(con: duckdb.DuckDBPyConnection) -> None:
@@ -158,7 +172,7 @@ def grow_catalog(
             _write_stamp(con, stamp)
 
         return Growth(build_catalog(lake, install_stamped, as_of), True, why, len(records))
-    held = _recorded(path)[1]
+    held = recorded[1]
     added = [f for rel, f in committed.items() if rel not in held]
 
     def write(temp: Path) -> None:
@@ -168,9 +182,10 @@ def grow_catalog(
         try:
             with duckdb.connect(str(scratch)) as con:
                 _configure(con, lake)
-                for statement in views_of(lake, version, added):
+                # the views over the new episodes' files alone; the snapshot tables are the copy's
+                for statement in lake_views(lake, added):
                     con.execute(statement)
-                install(con)
+                (install_tables or install)(con)
             with duckdb.connect(str(temp)) as con:
                 _configure(con, lake)
                 for statement in views_of(lake, version, records):

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
+from collections.abc import Collection
 from pathlib import Path
 
 import duckdb
@@ -134,6 +136,26 @@ def create(con: duckdb.DuckDBPyConnection, name: str, files: dict[str, Path] | N
     con.execute((files or sql_files())[name].read_text(), BOUND.get(name))
 
 
+def reads(name: str, files: dict[str, Path] | None = None) -> set[str]:
+    """The relations of `MANIFEST` that the file of `name` names outside its comments (what it
+    reads, or a column of one of their names: one relation too many is created, never one too
+    few, which the create would refuse)."""
+    code = re.sub(r"--[^\n]*", "", (files or sql_files())[name].read_text())
+    return {other for other in MANIFEST if other != name and re.search(rf"\b{other}\b", code)}
+
+
+def needed_by(names: Collection[str], files: dict[str, Path] | None = None) -> tuple[str, ...]:
+    """`names` and every relation they read, directly or not, in the manifest's order."""
+    files = files or sql_files()
+    needed, todo = set(), list(names)
+    while todo:
+        name = todo.pop()
+        if name not in needed:
+            needed.add(name)
+            todo += reads(name, files)
+    return tuple(name for name in MANIFEST if name in needed)
+
+
 def install(con: duckdb.DuckDBPyConnection, sql_dir: Path = SQL_DIR) -> None:
     """Create every relation of `MANIFEST` in `con` (a catalog holding the lake's own views),
     from the files under `sql_dir` (default `queries/sql/`; a test installs an edited copy)."""
@@ -142,4 +164,14 @@ def install(con: duckdb.DuckDBPyConnection, sql_dir: Path = SQL_DIR) -> None:
     if unlisted:
         raise ValueError(f"queries/sql: {', '.join(unlisted)} not in queries.install.MANIFEST")
     for name in MANIFEST:
+        create(con, name, files)
+
+
+def install_tables(con: duckdb.DuckDBPyConnection, sql_dir: Path = SQL_DIR) -> None:
+    """Create the tables `install` creates (`APPENDABLE`, `WHOLE`) and only what they read: what
+    a growing catalog computes for its new episodes (`lake.growth`), whose copied catalog holds
+    every macro and view already; the rest of the manifest would cost a create each (about 0.3 s
+    of CPU time for the 37 others)."""
+    files = sql_files(sql_dir)
+    for name in needed_by((*APPENDABLE, *WHOLE), files):
         create(con, name, files)

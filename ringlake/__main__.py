@@ -27,7 +27,7 @@ from lake.delta import LogError
 from lake.growth import grow_catalog
 from lake.layout import COMMIT_TABLE, delta_log_dir
 from lake.schema import lake_root
-from queries.install import APPENDABLE, code_stamp, install
+from queries.install import APPENDABLE, code_stamp, install, install_tables
 
 # command -> (the package CLI's main, the arguments put before the user's)
 PASS_THROUGH: dict[str, tuple[Callable[[list[str]], int | None], list[str]]] = {
@@ -63,7 +63,15 @@ def catalog(lake: str | None, as_of: int | None = None, full: bool = False) -> i
     or `full` rebuild it in full); it says which it did."""
     root = lake_root(lake)
     try:
-        growth = grow_catalog(root, install, APPENDABLE, code_stamp(), as_of=as_of, full=full)
+        growth = grow_catalog(
+            root,
+            install,
+            APPENDABLE,
+            code_stamp(),
+            as_of=as_of,
+            full=full,
+            install_tables=install_tables,
+        )
     except LakeError as e:
         print(f"error: {e}", file=sys.stderr)
         return USAGE_ERROR

@@ -16,11 +16,21 @@ from bench.catalog import add_run, link_copy
 from lake.growth import grow_catalog
 from lake.layout import catalog_path, run_json_path
 from lake.writer import retract_episode
-from queries.install import APPENDABLE, MANIFEST, WHOLE, code_stamp, install, sql_files
+from queries.install import (
+    APPENDABLE,
+    MANIFEST,
+    WHOLE,
+    code_stamp,
+    install,
+    install_tables,
+    sql_files,
+)
 
 
 def _grow(lake: Path, **kwargs):
-    return grow_catalog(lake, install, APPENDABLE, code_stamp(), **kwargs)
+    return grow_catalog(
+        lake, install, APPENDABLE, code_stamp(), install_tables=install_tables, **kwargs
+    )
 
 
 def _tables(path: Path) -> dict[str, list[tuple]]:
