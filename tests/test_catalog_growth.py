@@ -5,6 +5,7 @@ a changed code or profile, or a retracted episode, rebuilds it in full and says 
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -40,6 +41,19 @@ def _tables(path: Path) -> dict[str, list[tuple]]:
         return {n: con.execute(f"select * from {n} order by all").fetchall() for n in sorted(names)}
 
 
+def _same(a: object, b: object) -> bool:
+    """Equal, floats within 1e-12 of each other (relative): DuckDB sums a float column in the
+    order its threads deliver the rows, so two builds of the same table (two full rebuilds
+    too) can differ in the last digit or two of a sum, e.g. 89.20665575902687 and ...689."""
+    if isinstance(a, float) and isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12) or (a != a and b != b)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    return a == b
+
+
 def test_every_table_is_appended_per_episode_or_replaced_whole() -> None:
     """A table `install` creates is either per episode (appended) or of the runs' profiles
     (replaced whole): one of neither would hold only the new episodes' rows once grown."""
@@ -70,13 +84,15 @@ def test_the_grown_catalog_is_a_full_rebuild_row_for_row(lake: Path, tmp_path: P
     got, want = _tables(kept), _tables(catalog_path(lake))
     assert list(got) == list(want)
     for name in want:
-        assert got[name] == want[name], name
+        assert len(got[name]) == len(want[name]), name
+        wrong = [(g, w) for g, w in zip(got[name], want[name], strict=True) if not _same(g, w)]
+        assert not wrong, (name, wrong[:2])
     for name in APPENDABLE:  # the new run's rows were computed, the old ones kept
         assert len(want[name]) > len(before[name]), name
     # nothing new: the catalog grows by nothing, and the CLI says what it did
     done = run_cli("ringlake", "catalog", "--lake", str(lake))
     assert "(incremental: 0 new episodes appended" in done.stdout, done.stdout
-    assert _tables(catalog_path(lake)) == want
+    assert _same(_tables(catalog_path(lake)), want)
 
 
 def test_a_changed_code_or_profile_or_a_retracted_episode_rebuilds_in_full(lake: Path) -> None:
