@@ -166,6 +166,45 @@ def test_environment_runs_get_comparator_twins_and_policy_check(two_env_runs: Pa
         assert all(by[("mine", phase, e)] == by[("keeper", phase, e)] for e in (0, 1))
 
 
+def test_requests_never_carried_out_leave_a_run_the_same_as_keep(tmp_path: Path) -> None:
+    """At d70_av75 under mode 768 with the mask off, random requests are recorded in `action`
+    and SUMO carries none out: the steps hashes differ from keep's, the vehicles move alike.
+    `policy_check` then says the DQN and random are keep's (no lane change was possible), not
+    a failed tie (repro_assertive's d70_av25 read "FAILED" so)."""
+    lake = tmp_path / "lake"
+    env = ring_v0.parallel_env(
+        profile=short(130.0, mask_unsafe_changes=False),
+        scenario="d70_av75",
+        lake=lake,
+        run="asker",
+        policy="random",
+    )
+    rng = np.random.default_rng(3)
+    for _ in range(2):
+        obs, infos = env.reset()
+        while env.agents:
+            masks = np.array([infos[a]["action_mask"] for a in env.agents], bool)
+            acts = random_valid(masks, rng)
+            obs, _, _, _, infos = env.step(dict(zip(env.agents, map(int, acts), strict=True)))
+    env.close()
+    run_cli("ringlake", "catalog", "--lake", str(lake))
+    with connect(lake) as con:
+        records = {(r["phase"], r["episode"]): r for r in fetch(con, "episode_records").to_pylist()}
+        requests = dict(
+            con.sql("select phase, count(*) filter (action > 0) from steps group by all").fetchall()
+        )
+        (check,) = fetch(con, "policy_check").to_pylist()
+    assert requests["eval"] > 100 and requests["random"] > 100 and requests["keep"] == 0
+    for phase in ("eval", "random"):
+        for e in (0, 1):
+            mine, keep = records[(phase, e)], records[("keep", e)]
+            assert mine["steps_sha256"] != keep["steps_sha256"]  # the requests differ
+            assert mine["lane_changes"] == keep["lane_changes"]  # none carried out
+            assert mine["total_reward"] == keep["total_reward"]
+    assert check["same_as_keep"] is True and check["random_same_as_keep"] is True
+    assert check["keep_diff"] == 0.0 and check["random_diff"] == 0.0
+
+
 def _per_episode(lake: Path, run: str, phase: str, loading: float) -> pl.DataFrame:
     steps = pl.scan_delta(str(lake / "steps")).filter(
         (pl.col("run") == run) & (pl.col("phase") == phase) & (pl.col("t") >= loading)

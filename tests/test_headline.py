@@ -149,8 +149,8 @@ def test_the_policy_check_is_passed_only_where_every_scenario_was_checked() -> N
 
 
 def test_where_no_lane_change_was_possible_the_dqn_is_neither_passed_nor_failed() -> None:
-    """Where no change was ever possible the DQN's episodes are keep's, hash for hash: equal
-    rewards, which is not a failed training, nor a learned one."""
+    """Where no change was ever possible the DQN's vehicles move as keep's: equal rewards,
+    which is not a failed training, nor a learned one."""
     rows = pl.DataFrame(
         {
             "run": [RUN, RUN],
@@ -166,8 +166,8 @@ def test_where_no_lane_change_was_possible_the_dqn_is_neither_passed_nor_failed(
     assert [p["status"] for p in v["scenarios"]] == ["passed", "same as keep"]
     assert v["line"] == (
         f"the DQN's AVs earn more reward than under keep and under random in {SETTLES}; in "
-        f"{NEVER} no lane change was possible (the DQN's and random's episodes are keep's, hash "
-        "for hash): nothing learned to judge there"
+        f"{NEVER} no lane change was possible (the DQN's and random's vehicles move as keep's: "
+        "no requested change was carried out): nothing learned to judge there"
     )
     # a DQN that never changes lane where random does and earns more: judged, and a tie with
     # keep fails
@@ -183,8 +183,8 @@ def test_where_no_lane_change_was_possible_the_dqn_is_neither_passed_nor_failed(
     assert [p["status"] for p in v["scenarios"]] == ["passed", "learned keep"]
     assert v["line"] == (
         f"the DQN's AVs earn more reward than under keep and under random in {SETTLES}; in "
-        f"{NEVER} it learned never to change lane (its episodes are keep's, hash for hash, and "
-        "earn more than random's)"
+        f"{NEVER} it learned never to change lane (its vehicles move as keep's, and earn more "
+        "than random's)"
     )
     assert policy_verdict(learned.filter(pl.col("scenario") == NEVER), [NEVER])["status"] == (
         "not checked"

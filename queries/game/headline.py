@@ -66,10 +66,10 @@ GAIN_SPLIT_RELATION = "policy_gain_split"
 POLICY_WORDS = {
     "failed": "FAILED",
     "passed": "beats keep and random",
-    "same as keep": "no lane change possible: the DQN's and random's episodes are keep's, hash "
-    "for hash, so there is nothing learned to judge",
-    "learned keep": "learned never to change lane: its episodes are keep's, hash for hash, and "
-    "earn more than random's",
+    "same as keep": "no lane change possible: the DQN's and random's vehicles move as keep's "
+    "(no requested change carried out), so there is nothing learned to judge",
+    "learned keep": "learned never to change lane: its vehicles move as keep's, and earn more "
+    "than random's",
     "not checked": "not checked: no keep/random episodes",
 }
 CONVERGENCE_RELATION = "convergence"  # per run and scenario: when the training curve flattened
@@ -354,7 +354,7 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
     its AVs more reward than both `keep` and `random` (mean AV reward per episode): "failed"
     when it does not in any scenario, "passed" only when every scenario was checked and none
     failed, else "not checked" (never an unmeasured success). A scenario whose eval episodes
-    are keep's, hash for hash (`same_as_keep`: the DQN's AVs never changed lane), neither
+    move as keep's (`same_as_keep`: the DQN's AVs never changed lane), neither
     passes nor fails when random's are keep's too (no lane change was ever possible): nothing
     was learned there to judge, and the line says so. Where random's are not keep's and earn
     less, the DQN has learned never to change lane, the better of the two trivial policies
@@ -404,13 +404,13 @@ def policy_verdict(rows: pl.DataFrame | None, scenarios: Sequence[str]) -> dict[
         p["scenario"] for p in per if p["status"] == "failed" and p["dqn_beats_random"] is False
     ]
     notes = (  # the scenarios neither passed nor failed, named apart
-        f"; in {', '.join(same)} no lane change was possible (the DQN's and random's episodes "
-        "are keep's, hash for hash): nothing learned to judge there"
+        f"; in {', '.join(same)} no lane change was possible (the DQN's and random's vehicles "
+        "move as keep's: no requested change was carried out): nothing learned to judge there"
         if same
         else ""
     ) + (
-        f"; in {', '.join(kept)} it learned never to change lane (its episodes are keep's, hash "
-        "for hash, and earn more than random's)"
+        f"; in {', '.join(kept)} it learned never to change lane (its vehicles move as keep's, "
+        "and earn more than random's)"
         if kept
         else ""
     )

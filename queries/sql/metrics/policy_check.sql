@@ -10,9 +10,10 @@
 -- with `keep_diff_se` / `random_diff_se` / `seek_diff_se`
 -- the standard error of the mean of the per-seed paired differences, each eval episode against
 -- the comparator's episode on the same seed, `twins`); null where either phase is missing.
--- `same_as_keep`: every eval episode has its keep twin's steps hash, so the DQN's AVs behaved
--- exactly as under keep; `random_same_as_keep` the same for random: no lane change was ever
--- possible.
+-- `same_as_keep`: every eval episode moved its vehicles as its keep twin did, so the DQN's AVs
+-- behaved exactly as under keep: the same steps hash, or (its requests recorded in `action`
+-- but never carried out) the same lane changes and the same total reward to the last bit;
+-- `random_same_as_keep` the same for random: no requested lane change was ever carried out.
 create or replace macro policy_check(from_s := null) as table
 with per_episode as (
     -- from the per-step sums of `step_stats` at its defaults: its table holds every phase but
@@ -79,15 +80,21 @@ paired as (
 ),
 
 same_hashes as (
-    -- whether each comparator's episodes are their keep twins', hash for hash (eval: the DQN
-    -- never changed lane; random too: no lane change was ever possible)
+    -- whether each comparator's episodes moved as their keep twins (eval: the DQN never changed
+    -- lane; random too: no requested change was ever carried out). A request SUMO refuses is
+    -- recorded in `action`, so the hashes differ while the vehicles move alike: then the lane
+    -- changes and the total reward, a float sum over every AV-step, are equal to the last bit
     select
         w.run,
         w.scenario,
-        bool_and(d.steps_sha256 = k.steps_sha256) filter (where w.phase = 'eval') as same_as_keep,
-        bool_and(d.steps_sha256 = k.steps_sha256) filter (
-            where w.phase = 'random'
-        ) as random_same_as_keep
+        bool_and(
+            d.steps_sha256 = k.steps_sha256
+            or (d.lane_changes = k.lane_changes and d.total_reward = k.total_reward)
+        ) filter (where w.phase = 'eval') as same_as_keep,
+        bool_and(
+            d.steps_sha256 = k.steps_sha256
+            or (d.lane_changes = k.lane_changes and d.total_reward = k.total_reward)
+        ) filter (where w.phase = 'random') as random_same_as_keep
     from twins as w
     inner join episode_records as d using (run, phase, scenario, episode)
     inner join episode_records as k
