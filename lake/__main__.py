@@ -1,24 +1,31 @@
 """python -m lake check [--hashes] | catalog [--as-of VERSION] | sql "SELECT ..."
-[--format table|csv|json|parquet] [--output FILE] | shell  [--lake PATH]"""
+[--format table|csv|json|parquet] [--output FILE] | shell  [--lake PATH]
+(sql and shell: [--memory-limit SIZE] [--temp-directory DIR])"""
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import duckdb
+import pyarrow as pa
 
 from lake.catalog import (
+    DEFAULT_MEMORY_LIMIT,
     LakeError,
     RefusedStatement,
     build_catalog,
     check_read_only,
     connect,
+    session_temp_directory,
 )
 from lake.check import check_lake
-from lake.cli import OneLineParser, interruptible, usage
+from lake.cli import Interrupted, OneLineParser, ctrl_c_each_time, interruptible, usage
 from lake.delta import LogError
 from lake.export import FORMATS, ExportError, check_output, emit
 from lake.layout import lake_root
@@ -57,6 +64,34 @@ def _whole(noun: str, minimum: int, below: str) -> Callable[[str], int]:
 _positive = _whole("a whole number", 1, "must be at least 1")
 _version = _whole("a table version", 0, "versions start at 0")
 
+_MEMORY = re.compile(r"(?P<number>\d+(\.\d+)?) ?(?P<unit>[KMGT]i?B|%)", re.IGNORECASE)
+
+
+def _memory_limit(value: str) -> str:
+    """An argparse type: a memory size in DuckDB's form (`8GB`, `512MiB`) or a share of the
+    memory DuckDB sees (`50%`)."""
+    match = _MEMORY.fullmatch(value.strip())
+    allowed = "allowed: a number with KB, MB, GB, TB (or KiB, MiB, GiB, TiB), or 1% to 100%"
+    if match is None:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a memory size; {allowed}")
+    number = float(match["number"])
+    if number == 0 or (match["unit"] == "%" and number > 100):
+        raise argparse.ArgumentTypeError(f"{value!r}: out of range; {allowed}")
+    return value.strip()
+
+
+def _temp_directory(value: str) -> Path:
+    """An argparse type: a folder to spill into, existing or one DuckDB can create (its parent
+    exists)."""
+    path = Path(value).expanduser().absolute()
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{value}: a file, not a folder")
+    if not path.exists() and not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(
+            f"{value}: its parent {path.parent} is not a folder (DuckDB creates the last part only)"
+        )
+    return path
+
 
 def _error(message: str, code: int = 2) -> int:
     print(f"error: {message}", file=sys.stderr)
@@ -71,11 +106,66 @@ def _first_line(e: BaseException) -> str:
     return lines[0]
 
 
+T = TypeVar("T")
+_POLL_S = 0.05  # [s] how often the main thread looks up from waiting for DuckDB
+
+
+def _cancellable(con: duckdb.DuckDBPyConnection, work: Callable[[], T]) -> T:
+    """`work()`, which calls DuckDB on `con`, run in a thread of its own and its result. While
+    DuckDB computes, the thread that called it is in C code, where Python's signal handlers do
+    not run: in a worker, Ctrl-C and SIGTERM reach the main thread at once, which cancels the
+    statement (`con.interrupt()`) and raises them when the worker has left DuckDB."""
+    outcome: list[tuple[bool, object]] = []
+    done = threading.Event()  # not `worker.is_alive()`: see below
+
+    def run() -> None:
+        try:
+            outcome.append((True, work()))
+        except BaseException as e:  # handed to the main thread, which raises it
+            outcome.append((False, e))
+        finally:
+            done.set()
+
+    worker = threading.Thread(target=run, name="duckdb-statement")
+    try:
+        worker.start()
+        while not done.wait(_POLL_S):
+            pass
+    except KeyboardInterrupt as e:
+        # invariant: the worker has left DuckDB before this returns. Closing the connection
+        # while it computes is refused, and an interpreter that exits under it aborts (SIGABRT).
+        # Python 3.11's `join()` interrupted by a signal marks the thread as ended while it
+        # runs (bpo-45274's fix), hence the event.
+        cause = e
+        while worker.ident is not None and not done.is_set():
+            con.interrupt()  # again until it ends: one sent before the statement starts is lost
+            try:
+                done.wait(_POLL_S)
+            except KeyboardInterrupt as later:  # a second Ctrl-C, or SIGTERM during one
+                cause = later if isinstance(later, Interrupted) else cause
+        raise cause from None
+    worker.join()
+    ok, value = outcome[0]
+    if not ok:
+        raise value  # type: ignore[misc]
+    return value  # type: ignore[return-value]
+
+
 def _print_relation(con: duckdb.DuckDBPyConnection, sql: str, max_rows: int) -> None:
+    def show() -> None:  # one thread uses the relation: the one that makes it
+        check_read_only(con, sql)
+        relation = con.sql(sql)
+        if relation is not None:
+            relation.show(max_rows=max_rows, max_width=200)
+
+    _cancellable(con, show)
+
+
+def _arrow(con: duckdb.DuckDBPyConnection, sql: str) -> pa.Table | None:
+    """The whole answer of a read-only statement, or None if it returns no rows."""
     check_read_only(con, sql)
     relation = con.sql(sql)
-    if relation is not None:
-        relation.show(max_rows=max_rows, max_width=200)
+    return None if relation is None else relation.to_arrow_table()
 
 
 def _dot_command(con: duckdb.DuckDBPyConnection, line: str) -> bool:
@@ -108,25 +198,33 @@ def _dot_command(con: duckdb.DuckDBPyConnection, line: str) -> bool:
 
 
 def _shell(con: duckdb.DuckDBPyConnection, lake: Path) -> int:
+    """The prompt, until Ctrl-D or .quit (0); Ctrl-C drops the statement being typed or cancels
+    the one running, and gives the prompt back; SIGTERM ends it (Interrupted)."""
     print(f"ringlake SQL on {lake / 'catalog.duckdb'} (read only); .help for help, Ctrl-D quits")
     buffer = ""
-    while True:
-        try:
-            line = input("lake> " if not buffer else "  ... ")
-        except EOFError:
-            print()
-            return 0
-        if not buffer and line.strip().startswith("."):
-            if not _dot_command(con, line):
-                return 0
-            continue
-        buffer += line + "\n"
-        if buffer.strip().endswith(";"):
+    with ctrl_c_each_time():
+        while True:
             try:
-                _print_relation(con, buffer, 40)
-            except (duckdb.Error, RefusedStatement) as e:
-                print(f"error: {_first_line(e)}")
-            buffer = ""
+                line = input("lake> " if not buffer else "  ... ")
+                if not buffer and line.strip().startswith("."):
+                    if not _dot_command(con, line):
+                        return 0
+                    continue
+                buffer += line + "\n"
+                if buffer.strip().endswith(";"):
+                    statement, buffer = buffer, ""
+                    try:
+                        _print_relation(con, statement, 40)
+                    except (duckdb.Error, RefusedStatement) as e:
+                        print(f"error: {_first_line(e)}")
+            except EOFError:
+                print()
+                return 0
+            except Interrupted:
+                raise
+            except KeyboardInterrupt:
+                buffer = ""
+                print("\ninterrupted: the statement was cancelled")
 
 
 @interruptible
@@ -136,6 +234,17 @@ def main(argv: list[str] | None = None) -> int:
     lake_option.add_argument(
         "--lake", default=argparse.SUPPRESS, help="lake root (default: $RINGLAKE_LAKE or data/lake)"
     )
+    duckdb_options = argparse.ArgumentParser(add_help=False)
+    duckdb_options.add_argument(
+        "--memory-limit", type=_memory_limit, default=DEFAULT_MEMORY_LIMIT,
+        help="DuckDB's memory limit, beyond which a query spills to disk: 8GB, 512MiB, or a "
+        f"share of the memory DuckDB sees (default {DEFAULT_MEMORY_LIMIT})",
+    )  # fmt: skip
+    duckdb_options.add_argument(
+        "--temp-directory", type=_temp_directory,
+        help="where a query beyond the memory limit spills (default: a folder of the session's "
+        "own in the system's temporary folder); created if missing, and then removed at the end",
+    )  # fmt: skip
     parser = OneLineParser(prog="python -m lake", description=__doc__, parents=[lake_option])
     sub = parser.add_subparsers(dest="command", required=True)
     check = sub.add_parser(
@@ -168,7 +277,7 @@ relations of queries.""",
     )
     sql = sub.add_parser(
         "sql",
-        parents=[lake_option],
+        parents=[lake_option, duckdb_options],
         help="run one read-only query",
         **usage(
             SQL_HELP,
@@ -188,7 +297,7 @@ relations of queries.""",
     sql.add_argument("--output", help="write into this file (whole, or not at all) not stdout")
     sub.add_parser(
         "shell",
-        parents=[lake_option],
+        parents=[lake_option, duckdb_options],
         help="an interactive read-only SQL prompt",
         **usage(
             "An interactive read-only SQL prompt on the catalog; statements end with ';',\n"
@@ -231,7 +340,12 @@ relations of queries.""",
         print(f"wrote {path} (the lake's own views; `ringlake catalog` adds the relations)")
         return 0
     try:
-        con = connect(lake, sandbox=True)
+        con = connect(
+            lake,
+            sandbox=True,
+            memory_limit=args.memory_limit,
+            temp_directory=args.temp_directory or session_temp_directory(),
+        )
     except FileNotFoundError as e:
         return _error(str(e))
     except duckdb.Error as e:
@@ -242,11 +356,10 @@ relations of queries.""",
                 if args.format == "table" and output is None:
                     _print_relation(con, args.query, args.max_rows)
                 else:
-                    check_read_only(con, args.query)
-                    relation = con.sql(args.query)
-                    if relation is None:
+                    table = _cancellable(con, lambda: _arrow(con, args.query))
+                    if table is None:
                         return _error("the statement returns no rows to export")
-                    emit(relation.to_arrow_table(), args.format, output, args.max_rows)
+                    emit(table, args.format, output, args.max_rows)
             except (duckdb.Error, RefusedStatement) as e:
                 return _error(_first_line(e))
             return 0

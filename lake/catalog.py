@@ -20,7 +20,10 @@ run concurrently, the last one to finish wins, each complete.
 from __future__ import annotations
 
 import contextlib
+import os
+import secrets
 import shutil
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -44,6 +47,19 @@ CATALOG_NAME = catalog_path(Path(".")).name
 _HIVE = (
     "hive_partitioning = true, hive_types = {'run': VARCHAR, 'phase': VARCHAR, 'scenario': VARCHAR}"
 )
+
+
+# a query needing more memory than this spills to its temporary directory instead of being
+# killed: DuckDB's own default (80% of the memory it sees) leaves too little beside other work
+DEFAULT_MEMORY_LIMIT = "50%"  # of the memory DuckDB sees (a cgroup's limit, else the RAM)
+
+
+def session_temp_directory() -> Path:
+    """A spill folder of this process's own, under the system's temporary folder: not yet
+    created, so DuckDB creates it on the first spill and removes it, with its files, on close
+    (it removes only a folder it created; two sessions never share one)."""
+    name = f"ringlake-duckdb-{os.getpid()}-{secrets.token_hex(4)}"
+    return Path(tempfile.gettempdir()) / name
 
 
 class LakeError(ValueError):
@@ -182,11 +198,19 @@ class RefusedStatement(ValueError):
     """A statement a read-only session does not run."""
 
 
-def connect(lake: Path, read_only: bool = True, sandbox: bool = False) -> duckdb.DuckDBPyConnection:
+def connect(
+    lake: Path,
+    read_only: bool = True,
+    sandbox: bool = False,
+    memory_limit: str | None = None,
+    temp_directory: Path | None = None,
+) -> duckdb.DuckDBPyConnection:
     """A connection to the lake's catalog (which must exist: `python -m lake catalog`).
 
-    `sandbox`: no file access outside the lake (DuckDB's external access off, the lake's
-    folders allowed, configuration locked), for sessions that run a user's SQL.
+    `memory_limit` (DuckDB's form: `8GB`, `50%`) and `temp_directory` (where a query beyond
+    it spills) are set when given. `sandbox`: no file access outside the lake (DuckDB's
+    external access off, the lake's folders allowed, configuration locked), for sessions that
+    run a user's SQL; DuckDB's own spill files are not subject to it.
     """
     lake = Path(lake)
     path = catalog_path(lake)
@@ -203,6 +227,10 @@ def connect(lake: Path, read_only: bool = True, sandbox: bool = False) -> duckdb
     else:
         con = duckdb.connect(str(path))
     _configure(con, lake)
+    if memory_limit is not None:  # before the lock below
+        con.execute(f"set memory_limit = {_quote(memory_limit)}")
+    if temp_directory is not None:
+        con.execute(f"set temp_directory = {_quote(str(temp_directory))}")
     if sandbox:
         root = str(lake.resolve())
         allowed = [root + "/"] + [f"{d}/" for d in (*TABLES, "runs")]

@@ -8,11 +8,12 @@ It lives in `lake` because every package may import `lake` (which imports nothin
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import signal
 import sys
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, NoReturn
 
 USAGE_ERROR = 2
@@ -123,3 +124,18 @@ def interruptible(main: Callable[..., int | None]) -> Callable[..., int]:
                 signal.signal(s, handler)
 
     return run
+
+
+@contextlib.contextmanager
+def ctrl_c_each_time() -> Iterator[None]:
+    """Within: every Ctrl-C raises KeyboardInterrupt (under `interruptible` the first one does,
+    and the next are ignored while the command cleans up), for a prompt that Ctrl-C gives back.
+    SIGTERM is left as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
