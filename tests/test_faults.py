@@ -9,14 +9,18 @@ import contextlib
 import os
 import shutil
 import signal
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import pytest
-from conftest import run_cli
+from conftest import ROOT, run_cli
 from test_lake_faults import _hashes, _popen, _tree
 
 from lake import delta
+from lake.__main__ import main as lake_main
 from lake.check import check_lake
 from lake.layout import TABLES
 from lake.writer import retract_episode
@@ -137,20 +141,26 @@ def test_workers_die_within_seconds_of_their_driver_and_commit_nothing_after(
 # --- 3. SIGTERM and Ctrl-C -----------------------------------------------------------------------
 
 
+def _signal(proc: subprocess.Popen, ready, signum: int) -> float:
+    """Send `signum` to `proc` once `ready()` (Ctrl-C to the whole group, as a terminal does;
+    SIGTERM to the process alone, as `kill` does); when it was sent (time.monotonic())."""
+    deadline = time.time() + 300
+    while not ready() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.005)
+    assert proc.poll() is None, f"ended before it was interrupted: {proc.communicate()}"
+    if signum == signal.SIGINT:
+        os.killpg(proc.pid, signum)
+    else:
+        os.kill(proc.pid, signum)
+    return time.monotonic()
+
+
 def _interrupt(args: tuple[str, ...], ready, signum: int) -> tuple[int, list[str]]:
-    """Start `python -m *args`, send `signum` once `ready()` (Ctrl-C to the whole group, as a
-    terminal does; SIGTERM to the process alone, as `kill` does); its exit code and stderr
-    lines (without the progress lines)."""
+    """Start `python -m *args`, send `signum` once `ready()` (see `_signal`); its exit code and
+    stderr lines (without the progress lines)."""
     proc = _popen(*args)
     try:
-        deadline = time.time() + 300
-        while not ready() and proc.poll() is None and time.time() < deadline:
-            time.sleep(0.005)
-        assert proc.poll() is None, f"ended before it was interrupted: {proc.communicate()}"
-        if signum == signal.SIGINT:
-            os.killpg(proc.pid, signum)
-        else:
-            os.kill(proc.pid, signum)
+        _signal(proc, ready, signum)
         _, err = proc.communicate(timeout=120)
     finally:
         with contextlib.suppress(ProcessLookupError):
@@ -318,6 +328,180 @@ def test_a_damaged_delta_log_is_one_line_naming_the_table_and_file(lake_copy: Pa
             assert verdict.endswith("1 problem(s)"), lines
         assert named in line, lines
     assert _tree(lake_copy) == before
+
+
+# --- 6. a runaway query --------------------------------------------------------------------------
+
+RUNAWAY = "select count(*) from steps a, steps b where a.speed_mps < b.speed_mps"  # 10^11 pairs
+
+
+def _reads_steps(pid: int) -> bool:
+    """Whether process `pid` has a steps file open: DuckDB is running the query."""
+    try:
+        return any("/steps/" in os.readlink(fd) for fd in Path(f"/proc/{pid}/fd").iterdir())
+    except OSError:  # a descriptor closed while listed
+        return False
+
+
+def _spill_folders(pid: int) -> list[Path]:
+    """The default spill folders of process `pid` (`lake.catalog.session_temp_directory`)."""
+    return list(Path(tempfile.gettempdir()).glob(f"ringlake-duckdb-{pid}-*"))
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_runaway_query_ends_within_seconds_of_ctrl_c_or_sigterm_in_one_line(
+    smoke_lake: Path, signum: int
+) -> None:
+    """DuckDB runs the query in a worker thread: the main thread takes the signal at once and
+    cancels it (`interrupt()`); before, the query ran on until its end, minutes here."""
+    proc = _popen("ringlake", "sql", "--lake", str(smoke_lake), RUNAWAY)
+    try:
+        sent = _signal(proc, lambda: _reads_steps(proc.pid), signum)
+        _, err = proc.communicate(timeout=30)
+        took = time.monotonic() - sent
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 128 + signum, err
+    (line,) = err.strip().splitlines()
+    assert line.startswith(f"interrupted ({signal.Signals(signum).name})"), line
+    # 0.1 to 0.3 s on an idle machine; 5 s leaves room for a loaded one where tests run niced
+    assert took < 5, f"exited {took:.1f} s after the signal"
+    assert _spill_folders(proc.pid) == []
+
+
+class _Prompt:
+    """A `ringlake shell` driven through pipes, as a terminal's user would."""
+
+    def __init__(self, lake: Path) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "ringlake", "shell", "--lake", str(lake)], cwd=ROOT,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            start_new_session=True,
+        )  # fmt: skip
+        self.out = b""
+
+    def send(self, text: str) -> None:
+        self.proc.stdin.write(text.encode())
+        self.proc.stdin.flush()
+
+    def until(self, text: str, within_s: float) -> str:
+        """The output up to `text`, which must come within `within_s` seconds."""
+        deadline = time.monotonic() + within_s
+        while text.encode() not in self.out:
+            left = deadline - time.monotonic()
+            assert left > 0, f"no {text!r} within {within_s} s: {self.out.decode()!r}"
+            os.set_blocking(self.proc.stdout.fileno(), False)
+            time.sleep(min(left, 0.01))
+            self.out += self.proc.stdout.read() or b""
+        seen, _, self.out = self.out.partition(text.encode())
+        return seen.decode() + text
+
+
+def test_ctrl_c_in_the_shell_cancels_the_statement_or_drops_the_typed_one_and_keeps_the_prompt(
+    smoke_lake: Path,
+) -> None:
+    """Ctrl-C cancels the running statement within seconds, then drops a half-typed one;
+    each time one line and the prompt back, and the shell answers the next statement."""
+    shell = _Prompt(smoke_lake)
+    cancelled = "interrupted: the statement was cancelled\nlake> "
+    try:
+        shell.until("lake> ", 120)
+        shell.send(RUNAWAY.replace(" where", "\n where") + ";\n")  # over two lines
+        _signal(shell.proc, lambda: _reads_steps(shell.proc.pid), signal.SIGINT)
+        shell.until(cancelled, 5)
+        shell.send("select 41\n")
+        shell.until("  ... ", 10)  # waiting for the rest of the statement
+        os.kill(shell.proc.pid, signal.SIGINT)
+        shell.until(cancelled, 5)
+        shell.send("select 42 as answer;\n")  # not `select 41 select 42 ...`
+        assert "│     42 │" in shell.until("lake> ", 10)
+        shell.send(".quit\n")
+        assert shell.proc.wait(timeout=10) == 0
+        assert shell.proc.stderr.read() == b""
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(shell.proc.pid, signal.SIGKILL)
+        for pipe in (shell.proc.stdin, shell.proc.stdout, shell.proc.stderr):
+            pipe.close()
+
+
+def test_sql_and_shell_set_a_memory_limit_and_a_temp_directory_and_refuse_bad_ones(
+    smoke_lake: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """By default half the memory DuckDB sees and a spill folder of the session's own; flags
+    change them; a bad value is one line naming what is allowed, exit 2, nothing created."""
+    import duckdb
+
+    settings = "select current_setting('memory_limit') || ' ' || current_setting('temp_directory')"
+    show = ("ringlake", "sql", "--lake", str(smoke_lake), "--format", "csv", settings)
+    with duckdb.connect() as con:
+        con.execute("set memory_limit = '50%'")
+        half = con.sql(settings).fetchall()[0][0].rsplit(" ", 1)[0]
+    limit, folder = run_cli(*show).stdout.splitlines()[1].rsplit(" ", 1)
+    assert limit == half
+    assert Path(folder).parent == Path(tempfile.gettempdir())
+    assert Path(folder).name.startswith("ringlake-duckdb-") and not Path(folder).exists()
+    spill = tmp_path / "spill"
+    given = run_cli(*show, "--memory-limit", "2GiB", "--temp-directory", str(spill))
+    assert given.stdout.splitlines()[1] == f"2.0 GiB {spill}"
+    shell = subprocess.run(
+        [sys.executable, "-m", "ringlake", "shell", "--lake", str(smoke_lake), "--memory-limit",
+         "1GB"], input=f"{settings};\n", cwd=ROOT, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert "953.6 MiB" in shell.stdout, shell.stdout  # 10^9 bytes
+    a_file = tmp_path / "a-file"
+    a_file.write_text("")
+    bad = {
+        ("--memory-limit", "12 parsecs"): "allowed: a number with KB",
+        ("--memory-limit", "150%"): "out of range",
+        ("--memory-limit", "0GB"): "out of range",
+        ("--temp-directory", str(a_file)): "a file, not a folder",
+        ("--temp-directory", str(tmp_path / "no" / "such")): "is not a folder",
+    }
+    for command in ("sql", "shell"):  # in this process, but one through the command line
+        for flag, reason in bad.items():
+            args = [command, "--lake", str(smoke_lake), *flag, *(["select 1"] * (command == "sql"))]
+            with pytest.raises(SystemExit) as exit:
+                lake_main(args)
+            (line,) = capsys.readouterr().err.strip().splitlines()
+            assert exit.value.code == 2 and flag[0] in line and reason in line, line
+    result = run_cli("ringlake", "shell", "--lake", str(smoke_lake), *flag, check=False)
+    assert result.returncode == 2 and result.stdout == "", result
+    assert result.stderr.strip().splitlines() == [line]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+
+def test_a_query_beyond_the_memory_limit_spills_to_the_temp_directory_and_leaves_nothing(
+    smoke_lake: Path, tmp_path: Path
+) -> None:
+    """A sort of 4.4 million joined rows under a 100 MB limit: DuckDB writes to the temporary
+    folder while it runs, answers as without the limit, and removes the folder it made."""
+    from lake.catalog import connect
+
+    query = (
+        "select count(*), sum(rank) from (select row_number() over (order by a.speed_mps, "
+        "b.gap_m, a.veh, a.t) as rank from steps a join steps b using (episode, t, veh))"
+    )
+    with connect(smoke_lake) as con:
+        (expected,) = con.sql(query).fetchall()
+    spill = tmp_path / "spill"
+    args = ("ringlake", "sql", "--lake", str(smoke_lake), "--format", "csv", query)
+    proc = _popen(*args, "--memory-limit", "100MB", "--temp-directory", str(spill))
+    spilled = set()
+    try:
+        while proc.poll() is None:
+            with contextlib.suppress(OSError):
+                spilled.update(p.name for p in spill.iterdir())
+            time.sleep(0.002)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 0, err
+    assert out.splitlines()[1] == ",".join(map(str, expected))
+    assert any(name.startswith("duckdb_temp_") for name in spilled), spilled
+    assert not spill.exists()
 
 
 # --- 7. bad profiles -----------------------------------------------------------------------------
