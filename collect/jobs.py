@@ -11,6 +11,7 @@ from typing import Any
 
 from collect.orphans import Stopped, start_worker
 from collect.profile import Profile
+from lake.writer import abort_unfinished
 
 
 @dataclass(frozen=True)
@@ -56,5 +57,6 @@ def run_job(profile: Profile, lake: Path, run: str, job: Job) -> list[dict[str, 
             evaluation_episode(profile, lake, run, job.phase, job.scenario, episode, progress)
             for episode in job.episodes
         ]
-    except Stopped as e:  # the driver ended the collection: the episode under way cleaned up
+    except Stopped as e:  # the driver ended the collection: the episode under way cleaned up,
+        abort_unfinished()  # and so does a writer its owner did not hold yet
         os._exit(e.code)

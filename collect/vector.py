@@ -27,7 +27,13 @@ import numpy as np
 
 from collect.env import Observation, Progress, RingEnv
 from collect.orphans import start_worker
-from lake.writer import AlreadyCommitted, EpisodeWriter, StepsHasher, episode_record
+from lake.writer import (
+    AlreadyCommitted,
+    EpisodeWriter,
+    StepsHasher,
+    abort_unfinished,
+    episode_record,
+)
 
 
 class CommitMismatch(RuntimeError):
@@ -173,6 +179,7 @@ def _serve(conn: Any, args: tuple, progress_queue: Any, parent: int) -> None:
                 conn.send(("error", (e, traceback.format_exc())))
     finally:
         slot.close()
+        abort_unfinished()  # a writer SIGTERM stopped before the slot held it
         conn.close()
 
 

@@ -181,6 +181,22 @@ def committed_rows(lake: Path, run: str, keys: set) -> dict[tuple[str, str, str,
     }
 
 
+_UNFINISHED: set[EpisodeWriter] = set()  # this process's writers neither committed nor aborted
+
+
+def abort_unfinished() -> int:
+    """Abort every writer of this process that was neither committed nor aborted; how many.
+
+    For a process that is stopping (SIGTERM in a collection's worker): a signal that lands
+    after a writer created its steps file but before its owner holds it (inside the
+    constructor, or before the owner stores what it returned) leaves that file to no `with`
+    and no `except` of the owner's."""
+    writers = list(_UNFINISHED)
+    for writer in writers:
+        writer.abort()
+    return len(writers)
+
+
 class EpisodeWriter:
     """Streams one episode's steps and commits the episode atomically, exactly once.
 
@@ -216,11 +232,11 @@ class EpisodeWriter:
         final.parent.mkdir(parents=True, exist_ok=True)
         self._temp = temp_path(final, self.token)
         self._created.append(self._temp)
-        self._writer: pq.ParquetWriter | None = pq.ParquetWriter(
-            self._temp, STEPS, **parquet_options(STEPS, self._level)
-        )
         self._hasher = StepsHasher()
         self.rows = 0
+        self._writer: pq.ParquetWriter | None = None
+        _UNFINISHED.add(self)  # before the file exists: `abort_unfinished` then removes it
+        self._writer = pq.ParquetWriter(self._temp, STEPS, **parquet_options(STEPS, self._level))
 
     def __enter__(self) -> EpisodeWriter:
         return self
@@ -252,7 +268,7 @@ class EpisodeWriter:
         files before it propagates.
         """
         try:
-            return self._commit(vehicles, record)
+            episodes = self._commit(vehicles, record)
         except BaseException as e:
             if "episodes" not in self._committed and not isinstance(e, AlreadyCommitted):
                 try:  # a failure before the commit point: withdraw what went in (best effort;
@@ -261,6 +277,8 @@ class EpisodeWriter:
                     pass
             self.abort()
             raise
+        _UNFINISHED.discard(self)
+        return episodes
 
     def _commit(self, vehicles: pa.Table, record: dict[str, Any]) -> Path:
         self._close_writer()
@@ -325,6 +343,7 @@ class EpisodeWriter:
         for path in self._created:
             if path not in committed:
                 path.unlink(missing_ok=True)
+        _UNFINISHED.discard(self)
 
 
 CHECKOUT = Path(__file__).resolve().parent.parent  # the checkout this code runs from

@@ -188,16 +188,54 @@ def test_an_interrupted_collection_is_one_line_leaves_nothing_and_resumes(
     code, errors = _interrupt(args, lambda: any(lake.glob("steps/**/.*.inprogress")), signum)
     assert code == 128 + signum
     assert len(errors) == 1 and "interrupted" in errors[0], errors
-    # no file but, at times (seen once in 3 runs under load), the episode's hidden .inprogress
-    # file, which no reader sees and the resume clears (issue 23 keeps the race open)
-    left = _leftovers(lake)
-    assert all(p.endswith(".inprogress") for p in left) and len(left) <= 1, left
+    assert _leftovers(lake) == []
     assert check_lake(lake).ok
     assert not (lake / "catalog.duckdb").exists()  # an interrupted collection is not catalogued
     run_cli(*args)
     assert _leftovers(lake) == []
     ours = [h for h in _hashes(lake) if h[1] == "d25_av50"]
     assert ours == [h for h in _hashes(smoke_lake, ("baseline",)) if h[1] == "d25_av50"]
+
+
+_STOPPED_AT = """
+import os, signal, sys
+from pathlib import Path
+import pyarrow.parquet as pq
+from collect.jobs import Job, init_worker, run_job
+from collect.profile import load_profile
+from lake.writer import EpisodeWriter, prepare_run, write_run
+lake = Path(sys.argv[1])
+returning = {"writer": EpisodeWriter, "file": pq.ParquetWriter}[sys.argv[2]]
+write_run(lake, "smoke", {})
+prepare_run(lake, "smoke")
+init_worker(None, "process", os.getppid())  # a pool worker's set-up: SIGTERM raises Stopped
+
+def sigterm_on_return(frame, event, arg):
+    if event == "return" and frame.f_code is returning.__init__.__code__:
+        sys.setprofile(None)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+sys.setprofile(sigterm_on_return)
+run_job(load_profile("smoke"), lake, "smoke", Job("baseline", "d25_av50", (0,)))
+"""
+
+
+@pytest.mark.parametrize("returning", ["file", "writer"])
+def test_sigterm_before_the_owner_holds_its_episode_writer_leaves_no_file(
+    tmp_path: Path, returning: str
+) -> None:
+    """The race once seen under load: SIGTERM in a worker as the steps file's ParquetWriter was
+    made (`file`), or as the EpisodeWriter returned to its owner (`writer`), left the hidden
+    `.inprogress` file, no owner's `with` or `except` holding the writer yet."""
+    lake = tmp_path / "lake"
+    script = tmp_path / "stopped_at.py"
+    script.write_text(_STOPPED_AT)
+    result = subprocess.run(
+        [sys.executable, str(script), str(lake), returning], cwd=ROOT, capture_output=True,
+        text=True, env=os.environ | {"PYTHONPATH": str(ROOT)}, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 143, result.stderr  # stopped in the episode's first moments
+    assert _leftovers(lake) == []
 
 
 def test_an_interrupted_catalog_keeps_the_old_one_and_leaves_no_temporary_files(
