@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import re
 import sys
 import threading
@@ -207,7 +208,7 @@ def _shell(con: duckdb.DuckDBPyConnection, lake: Path) -> int:
             try:
                 line = input("lake> " if not buffer else "  ... ")
                 if not buffer and line.strip().startswith("."):
-                    if not _dot_command(con, line):
+                    if not _cancellable(con, functools.partial(_dot_command, con, line)):
                         return 0
                     continue
                 buffer += line + "\n"
