@@ -44,7 +44,8 @@ Run one read-only query (SELECT, EXPLAIN, DESCRIBE, SHOW, SUMMARIZE) on the lake
 and print its answer: a box table (default, at most --max-rows rows), or every row as CSV
 (RFC 4180: quoted only where needed, CRLF line ends), JSON (an array of row objects) or
 Parquet (into --output) for other tools. With --output the file is written whole or not at
-all; a bad option or a failing query writes nothing and exits 2."""
+all; a bad option or a failing query writes nothing and exits 2. Ctrl-C cancels a running
+query at once (exit 130); one beyond --memory-limit spills into --temp-directory."""
 
 
 def _whole(noun: str, minimum: int, below: str) -> Callable[[str], int]:
@@ -237,12 +238,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     duckdb_options = argparse.ArgumentParser(add_help=False)
     duckdb_options.add_argument(
-        "--memory-limit", type=_memory_limit, default=DEFAULT_MEMORY_LIMIT,
+        "--memory-limit", type=_memory_limit, default=DEFAULT_MEMORY_LIMIT, metavar="SIZE",
         help="DuckDB's memory limit, beyond which a query spills to disk: 8GB, 512MiB, or a "
-        f"share of the memory DuckDB sees (default {DEFAULT_MEMORY_LIMIT})",
+        "share of the memory DuckDB sees (default %(default)s)",
     )  # fmt: skip
     duckdb_options.add_argument(
-        "--temp-directory", type=_temp_directory,
+        "--temp-directory", type=_temp_directory, metavar="DIR",
         help="where a query beyond the memory limit spills (default: a folder of the session's "
         "own in the system's temporary folder); created if missing, and then removed at the end",
     )  # fmt: skip
@@ -302,7 +303,8 @@ relations of queries.""",
         help="an interactive read-only SQL prompt",
         **usage(
             "An interactive read-only SQL prompt on the catalog; statements end with ';',\n"
-            ".tables, .schema NAME, .help, Ctrl-D quits.",
+            ".tables, .schema NAME, .help, Ctrl-D quits; Ctrl-C cancels the running statement\n"
+            "(or the one being typed) and gives the prompt back.",
             "ringlake shell --lake data/lake",
         ),
     )
