@@ -413,7 +413,7 @@ class _Prompt:
 
     def __init__(self, lake: Path) -> None:
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ringlake", "shell", "--lake", str(lake)], cwd=ROOT,
+            [sys.executable, "-m", "lake", "shell", "--lake", str(lake)], cwd=ROOT,
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             start_new_session=True,
         )  # fmt: skip
@@ -472,7 +472,7 @@ def test_sql_and_shell_set_a_memory_limit_and_a_temp_directory_and_refuse_bad_on
     import duckdb
 
     settings = "select current_setting('memory_limit') || ' ' || current_setting('temp_directory')"
-    show = ("ringlake", "sql", "--lake", str(smoke_lake), "--format", "csv", settings)
+    show = ("lake", "sql", "--lake", str(smoke_lake), "--format", "csv", settings)
     with duckdb.connect() as con:
         con.execute("set memory_limit = '50%'")
         half = con.sql(settings).fetchall()[0][0].rsplit(" ", 1)[0]
@@ -481,13 +481,12 @@ def test_sql_and_shell_set_a_memory_limit_and_a_temp_directory_and_refuse_bad_on
     assert Path(folder).parent == Path(tempfile.gettempdir())
     assert Path(folder).name.startswith("ringlake-duckdb-") and not Path(folder).exists()
     spill = tmp_path / "spill"
-    given = run_cli(*show, "--memory-limit", "2GiB", "--temp-directory", str(spill))
-    assert given.stdout.splitlines()[1] == f"2.0 GiB {spill}"
     shell = subprocess.run(
-        [sys.executable, "-m", "ringlake", "shell", "--lake", str(smoke_lake), "--memory-limit",
-         "1GB"], input=f"{settings};\n", cwd=ROOT, capture_output=True, text=True, check=True,
+        [sys.executable, "-m", "lake", "shell", "--lake", str(smoke_lake), "--memory-limit", "1GB",
+         "--temp-directory", str(spill)], input=f"{settings};\n", cwd=ROOT, capture_output=True,
+        text=True, check=True,
     )  # fmt: skip
-    assert "953.6 MiB" in shell.stdout, shell.stdout  # 10^9 bytes
+    assert f"953.6 MiB {spill}" in shell.stdout, shell.stdout  # 10^9 bytes
     a_file = tmp_path / "a-file"
     a_file.write_text("")
     bad = {
@@ -504,7 +503,7 @@ def test_sql_and_shell_set_a_memory_limit_and_a_temp_directory_and_refuse_bad_on
                 lake_main(args)
             (line,) = capsys.readouterr().err.strip().splitlines()
             assert exit.value.code == 2 and flag[0] in line and reason in line, line
-    result = run_cli("ringlake", "shell", "--lake", str(smoke_lake), *flag, check=False)
+    result = run_cli("lake", "shell", "--lake", str(smoke_lake), *flag, check=False)
     assert result.returncode == 2 and result.stdout == "", result
     assert result.stderr.strip().splitlines() == [line]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
@@ -513,18 +512,19 @@ def test_sql_and_shell_set_a_memory_limit_and_a_temp_directory_and_refuse_bad_on
 def test_a_query_beyond_the_memory_limit_spills_to_the_temp_directory_and_leaves_nothing(
     smoke_lake: Path, tmp_path: Path
 ) -> None:
-    """A sort of 4.4 million joined rows under a 100 MB limit: DuckDB writes to the temporary
-    folder while it runs, answers as without the limit, and removes the folder it made."""
+    """Ranking the 4.4 million rows of a self-join under a 100 MB limit: DuckDB writes to the
+    temporary folder while it sorts, ranks them 1 to n, and removes the folder it made."""
     from lake.catalog import connect
 
     query = (
         "select count(*), sum(rank) from (select row_number() over (order by a.speed_mps, "
         "b.gap_m, a.veh, a.t) as rank from steps a join steps b using (episode, t, veh))"
     )
+    pairs = "select sum(n * n) from (select count(*) as n from steps group by episode, t, veh)"
     with connect(smoke_lake) as con:
-        (expected,) = con.sql(query).fetchall()
+        ((n,),) = con.sql(pairs).fetchall()  # rows of the join: each key's rows, squared
     spill = tmp_path / "spill"
-    args = ("ringlake", "sql", "--lake", str(smoke_lake), "--format", "csv", query)
+    args = ("lake", "sql", "--lake", str(smoke_lake), "--format", "csv", query)
     proc = _popen(*args, "--memory-limit", "100MB", "--temp-directory", str(spill))
     spilled = set()
     try:
@@ -537,7 +537,7 @@ def test_a_query_beyond_the_memory_limit_spills_to_the_temp_directory_and_leaves
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 0, err
-    assert out.splitlines()[1] == ",".join(map(str, expected))
+    assert out.splitlines()[1] == f"{n},{n * (n + 1) // 2}"  # ranks 1 to n
     assert any(name.startswith("duckdb_temp_") for name in spilled), spilled
     assert not spill.exists()
 
