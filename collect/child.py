@@ -18,6 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 from collect.orphans import start_worker
+from lake.writer import abort_unfinished
 
 STOP = None  # the method name that ends the child (no object's method is called None)
 JOIN_S = 10.0  # how long `stop` waits for the child to close its object before killing it
@@ -45,6 +46,7 @@ def _serve(conn: Any, factory: Callable[..., Any], args: tuple, parent: int) -> 
                 conn.send(("error", (e, traceback.format_exc())))
     finally:
         served.close()
+        abort_unfinished()  # a writer a SIGTERM stopped before its owner held it
         conn.close()
 
 
