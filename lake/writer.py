@@ -270,6 +270,7 @@ class EpisodeWriter:
         try:
             episodes = self._commit(vehicles, record)
         except BaseException as e:
+            self._settle()
             if "episodes" not in self._committed and not isinstance(e, AlreadyCommitted):
                 try:  # a failure before the commit point: withdraw what went in (best effort;
                     self._withdraw()  # else the run's next collection does it)
@@ -317,6 +318,23 @@ class EpisodeWriter:
             others = delta.others_of(self.lake, name, self.file)
             delta.remove_files(self.lake, name, others, "another writer committed the episode")
         return episodes
+
+    def _settle(self) -> None:
+        """Mark committed what the logs name of this writer's files, whatever this process saw
+        returned: a SIGTERM or Ctrl-C can land inside `delta.commit_file` after the commit
+        went through and before it returned, and a file a commit names must never be removed
+        (the episode would be committed without its record, or a table would name a missing
+        file). A log that cannot be read counts as naming the file: an unnamed file left on
+        disk is harmless, a named one removed is not."""
+        for name in ("steps", "vehicles", "episodes"):
+            if name in self._committed | self._withdrawn:
+                continue
+            try:
+                named = self.file.rel in delta.named_paths(self.lake, name)
+            except Exception:  # noqa: BLE001 - see above: keep the file
+                named = True
+            if named:
+                self._committed.add(name)
 
     def _lost(self) -> None:
         """Another writer committed the episode: withdraw this writer's adds and stop."""

@@ -238,6 +238,60 @@ def test_sigterm_before_the_owner_holds_its_episode_writer_leaves_no_file(
     assert _leftovers(lake) == []
 
 
+_STOPPED_IN_COMMIT = """
+import os, signal, sys
+from pathlib import Path
+from deltalake import DeltaTable
+from collect.jobs import Job, init_worker, run_job
+from collect.profile import load_profile
+from lake import delta
+from lake.writer import prepare_run, write_run
+lake, table = Path(sys.argv[1]), sys.argv[2]
+write_run(lake, "smoke", {})
+prepare_run(lake, "smoke")
+init_worker(None, "process", os.getppid())  # a pool worker's set-up: SIGTERM raises Stopped
+
+def sigterm_once_committed(frame, event, arg):
+    # the commit went through: the signal lands before commit_file returns to the writer
+    caller = frame.f_back
+    if (
+        event == "return"
+        and frame.f_code is DeltaTable.create_write_transaction.__code__
+        and caller.f_code is delta.commit_file.__code__
+        and caller.f_locals["table"] == table
+    ):
+        sys.setprofile(None)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+sys.setprofile(sigterm_once_committed)
+run_job(load_profile("smoke"), lake, "smoke", Job("baseline", "d25_av50", (0,)))
+"""
+
+
+@pytest.mark.parametrize("table", ["steps", "episodes"])
+def test_sigterm_as_a_commit_returns_keeps_every_file_the_log_names(
+    tmp_path: Path, table: str
+) -> None:
+    """A SIGTERM that lands after a table's commit went through and before `commit_file`
+    returned (the writer has not marked it committed): the abort removed the file the log
+    names, so the steps table named a missing file (`steps`) or a committed episode lost its
+    record's file (`episodes`). Every file a commit names stays; the lake checks sound, and the
+    episode is committed exactly when its record's commit went through."""
+    lake = tmp_path / "lake"
+    script = tmp_path / "stopped_in_commit.py"
+    script.write_text(_STOPPED_IN_COMMIT)
+    result = subprocess.run(
+        [sys.executable, str(script), str(lake), table], cwd=ROOT, capture_output=True,
+        text=True, env=os.environ | {"PYTHONPATH": str(ROOT)}, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 143, result.stderr
+    report = check_lake(lake, hashes=True)
+    assert report.ok, report.problems
+    committed = delta.record_of(lake, ("smoke", "baseline", "d25_av50", 0)) is not None
+    assert committed == (table == "episodes")
+    assert _leftovers(lake) == []
+
+
 def test_an_interrupted_catalog_keeps_the_old_one_and_leaves_no_temporary_files(
     lake_copy: Path,
 ) -> None:
