@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import textwrap
 import time
 from pathlib import Path
 
@@ -197,27 +198,46 @@ def test_an_interrupted_collection_is_one_line_leaves_nothing_and_resumes(
     assert ours == [h for h in _hashes(smoke_lake, ("baseline",)) if h[1] == "d25_av50"]
 
 
-_STOPPED_AT = """
+_STOPPED_JOB = """
 import os, signal, sys
 from pathlib import Path
 import pyarrow.parquet as pq
+from deltalake import DeltaTable
 from collect.jobs import Job, init_worker, run_job
 from collect.profile import load_profile
+from lake import delta
 from lake.writer import EpisodeWriter, prepare_run, write_run
-lake = Path(sys.argv[1])
-returning = {"writer": EpisodeWriter, "file": pq.ParquetWriter}[sys.argv[2]]
-write_run(lake, "smoke", {})
+lake, arg = Path(sys.argv[1]), sys.argv[2]
+write_run(lake, "smoke", {{}})
 prepare_run(lake, "smoke")
 init_worker(None, "process", os.getppid())  # a pool worker's set-up: SIGTERM raises Stopped
 
-def sigterm_on_return(frame, event, arg):
-    if event == "return" and frame.f_code is returning.__init__.__code__:
+def at(frame):  # whether the function `frame` runs, about to return, is the moment
+{at}
+
+def sigterm_at(frame, event, _):
+    if event == "return" and at(frame):
         sys.setprofile(None)
         os.kill(os.getpid(), signal.SIGTERM)
 
-sys.setprofile(sigterm_on_return)
+sys.setprofile(sigterm_at)
 run_job(load_profile("smoke"), lake, "smoke", Job("baseline", "d25_av50", (0,)))
 """
+
+
+def _stopped_job(tmp_path: Path, at: str, arg: str) -> Path:
+    """A baseline episode run as a pool worker runs it, SIGTERM sent to itself the first time a
+    returning function's frame makes `at` (the body of `at(frame)`, which sees `arg`) true; its
+    lake. The job must end as a stopped worker does, with 143."""
+    lake = tmp_path / "lake"
+    script = tmp_path / "stopped.py"
+    script.write_text(_STOPPED_JOB.format(at=textwrap.indent(textwrap.dedent(at), "    ")))
+    result = subprocess.run(
+        [sys.executable, str(script), str(lake), arg], cwd=ROOT, capture_output=True,
+        text=True, env=os.environ | {"PYTHONPATH": str(ROOT)}, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 143, result.stderr
+    return lake
 
 
 @pytest.mark.parametrize("returning", ["file", "writer"])
@@ -227,45 +247,11 @@ def test_sigterm_before_the_owner_holds_its_episode_writer_leaves_no_file(
     """The race once seen under load: SIGTERM in a worker as the steps file's ParquetWriter was
     made (`file`), or as the EpisodeWriter returned to its owner (`writer`), left the hidden
     `.inprogress` file, no owner's `with` or `except` holding the writer yet."""
-    lake = tmp_path / "lake"
-    script = tmp_path / "stopped_at.py"
-    script.write_text(_STOPPED_AT)
-    result = subprocess.run(
-        [sys.executable, str(script), str(lake), returning], cwd=ROOT, capture_output=True,
-        text=True, env=os.environ | {"PYTHONPATH": str(ROOT)}, timeout=300,
-    )  # fmt: skip
-    assert result.returncode == 143, result.stderr  # stopped in the episode's first moments
-    assert _leftovers(lake) == []
-
-
-_STOPPED_IN_COMMIT = """
-import os, signal, sys
-from pathlib import Path
-from deltalake import DeltaTable
-from collect.jobs import Job, init_worker, run_job
-from collect.profile import load_profile
-from lake import delta
-from lake.writer import prepare_run, write_run
-lake, table = Path(sys.argv[1]), sys.argv[2]
-write_run(lake, "smoke", {})
-prepare_run(lake, "smoke")
-init_worker(None, "process", os.getppid())  # a pool worker's set-up: SIGTERM raises Stopped
-
-def sigterm_once_committed(frame, event, arg):
-    # the commit went through: the signal lands before commit_file returns to the writer
-    caller = frame.f_back
-    if (
-        event == "return"
-        and frame.f_code is DeltaTable.create_write_transaction.__code__
-        and caller.f_code is delta.commit_file.__code__
-        and caller.f_locals["table"] == table
-    ):
-        sys.setprofile(None)
-        os.kill(os.getpid(), signal.SIGTERM)
-
-sys.setprofile(sigterm_once_committed)
-run_job(load_profile("smoke"), lake, "smoke", Job("baseline", "d25_av50", (0,)))
-"""
+    at = """
+        returning = {"writer": EpisodeWriter, "file": pq.ParquetWriter}[arg]
+        return frame.f_code is returning.__init__.__code__
+    """
+    assert _leftovers(_stopped_job(tmp_path, at, returning)) == []
 
 
 @pytest.mark.parametrize("table", ["steps", "episodes"])
@@ -277,14 +263,15 @@ def test_sigterm_as_a_commit_returns_keeps_every_file_the_log_names(
     names, so the steps table named a missing file (`steps`) or a committed episode lost its
     record's file (`episodes`). Every file a commit names stays; the lake checks sound, and the
     episode is committed exactly when its record's commit went through."""
-    lake = tmp_path / "lake"
-    script = tmp_path / "stopped_in_commit.py"
-    script.write_text(_STOPPED_IN_COMMIT)
-    result = subprocess.run(
-        [sys.executable, str(script), str(lake), table], cwd=ROOT, capture_output=True,
-        text=True, env=os.environ | {"PYTHONPATH": str(ROOT)}, timeout=300,
-    )  # fmt: skip
-    assert result.returncode == 143, result.stderr
+    at = """
+        caller = frame.f_back  # the commit went through; commit_file has not returned yet
+        return (
+            frame.f_code is DeltaTable.create_write_transaction.__code__
+            and caller.f_code is delta.commit_file.__code__
+            and caller.f_locals["table"] == arg
+        )
+    """
+    lake = _stopped_job(tmp_path, at, table)
     report = check_lake(lake, hashes=True)
     assert report.ok, report.problems
     committed = delta.record_of(lake, ("smoke", "baseline", "d25_av50", 0)) is not None
