@@ -37,11 +37,11 @@ import pyarrow.parquet as pq
 
 from bench.record import figure, print_figures, record_figures
 from lake import delta
-from lake.growth import Growth, grow_catalog
+from lake.growth import Growth
 from lake.layout import NETWORK_FILE, TABLES, run_json_path
 from lake.schema import STEPS, lake_root
 from lake.writer import EpisodeWriter, file_sha256, write_run
-from queries.install import APPENDABLE, code_stamp, install, install_tables
+from queries.install import grow
 
 ADDED_RUN = "bench_added"
 ADDED_EPISODES = 10
@@ -107,7 +107,7 @@ def copy_runs(lake: Path, copies: int) -> int:
             for table in TABLES:
                 g.path(lake, table).parent.mkdir(parents=True, exist_ok=True)
                 os.link(f.path(lake, table), g.path(lake, table))
-            for table in ("steps", "vehicles", "episodes"):
+            for table in TABLES:  # the record last: it makes the episode committed
                 path = g.path(lake, table)
                 delta.commit_file(lake, table, g, file_sha256(path), table == "episodes")
     return copies * len(records)
@@ -115,9 +115,7 @@ def copy_runs(lake: Path, copies: int) -> int:
 
 def _timed_build(lake: Path, full: bool) -> tuple[Growth, float, float]:
     t0, c0 = time.perf_counter(), time.process_time()
-    growth = grow_catalog(
-        lake, install, APPENDABLE, code_stamp(), full=full, install_tables=install_tables
-    )
+    growth = grow(lake, full=full)
     return growth, time.perf_counter() - t0, time.process_time() - c0
 
 

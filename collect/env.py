@@ -54,11 +54,10 @@ from pettingzoo import ParallelEnv
 
 from collect.mdp import (
     fastest_mps,
-    follower_speeds,
     observation_bounds,
     observe,
     random_valid,
-    reward_parts,
+    state_reward_parts,
 )
 from collect.network import network_xml
 from collect.profile import Profile, check_name, load_profile, parse_scenario, vehicle_counts
@@ -338,8 +337,7 @@ class RingEnv(ParallelEnv):
             self._finish()
             return self._obs
         states, mask, r = observe(state, agents, control, ring.lanes, ring.length_m)
-        follower = follower_speeds(state, agents) if control.w_follower else None
-        parts = reward_parts(state.speed_mps[agents], state.lane_change[agents], control, follower)
+        parts = state_reward_parts(state, agents, control)
         self.total_reward += float(r.sum())
         self._obs = obs = Observation(
             state.t, states, mask, r, parts, sim.done, agents, sim.draws.fleet[agents], state

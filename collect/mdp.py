@@ -214,11 +214,17 @@ def reward_parts(
     return parts
 
 
+def state_reward_parts(s: StepState, agents: np.ndarray, cfg: Control) -> dict[str, np.ndarray]:
+    """`reward_parts` of `agents` at the ring's state `s` (the follower's speed read from it
+    where w_follower asks for it)."""
+    follower = follower_speeds(s, agents) if cfg.w_follower else None
+    return reward_parts(s.speed_mps[agents], s.lane_change[agents], cfg, follower)
+
+
 def reward(s: StepState, agents: np.ndarray, cfg: Control) -> np.ndarray:
     """r_t = w_speed·u_t - w_lane_change·I_t (+ w_follower·u_f,t) per AV of `agents`, I_t = 1
     when its lane change completed in the step that ended at t (float64)."""
-    follower = follower_speeds(s, agents) if cfg.w_follower else None
-    parts = reward_parts(s.speed_mps[agents], s.lane_change[agents], cfg, follower)
+    parts = state_reward_parts(s, agents, cfg)
     total = parts["speed"] + parts["lane_change"]
     return total + parts["follower"] if "follower" in parts else total
 

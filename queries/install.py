@@ -23,6 +23,7 @@ from pathlib import Path
 
 import duckdb
 
+from lake.growth import Growth, grow_catalog
 from queries.units import SQL_FACTORS
 
 SQL_DIR = Path(__file__).resolve().parent / "sql"
@@ -51,6 +52,7 @@ MANIFEST = (
     "step_stats_defaults",
     "step_stats",
     "step_counts",
+    "episode_stats",
     # metrics
     "dispersion",
     "lane_change_freq_from_stats",
@@ -175,3 +177,12 @@ def install_tables(con: duckdb.DuckDBPyConnection, sql_dir: Path = SQL_DIR) -> N
     files = sql_files(sql_dir)
     for name in needed_by((*APPENDABLE, *WHOLE), files):
         create(con, name, files)
+
+
+def grow(lake: Path, as_of: int | None = None, full: bool = False) -> Growth:
+    """Bring `lake`'s catalog up to date with these relations: `lake.growth.grow_catalog` with
+    this manifest's `install`, `install_tables`, appendable tables and code stamp."""
+    return grow_catalog(
+        lake, install, APPENDABLE, code_stamp(), as_of=as_of, full=full,
+        install_tables=install_tables,
+    )  # fmt: skip

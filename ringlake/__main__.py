@@ -24,10 +24,9 @@ import viz.__main__
 from lake.catalog import LakeError
 from lake.cli import INTERRUPTED, OneLineParser, interruptible, usage
 from lake.delta import LogError
-from lake.growth import grow_catalog
 from lake.layout import COMMIT_TABLE, delta_log_dir
 from lake.schema import lake_root
-from queries.install import APPENDABLE, code_stamp, install, install_tables
+from queries.install import grow
 
 # command -> (the module whose `main` runs it and whose `parser()` reads its arguments, the
 # arguments put before the user's)
@@ -64,15 +63,7 @@ def catalog(lake: str | None, as_of: int | None = None, full: bool = False) -> i
     or `full` rebuild it in full); it says which it did."""
     root = lake_root(lake)
     try:
-        growth = grow_catalog(
-            root,
-            install,
-            APPENDABLE,
-            code_stamp(),
-            as_of=as_of,
-            full=full,
-            install_tables=install_tables,
-        )
+        growth = grow(root, as_of=as_of, full=full)
     except LakeError as e:
         print(f"error: {e}", file=sys.stderr)
         return USAGE_ERROR

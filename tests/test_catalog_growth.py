@@ -17,21 +17,7 @@ from bench.catalog import add_run, link_copy
 from lake.growth import grow_catalog
 from lake.layout import catalog_path, run_json_path
 from lake.writer import retract_episode
-from queries.install import (
-    APPENDABLE,
-    MANIFEST,
-    WHOLE,
-    code_stamp,
-    install,
-    install_tables,
-    sql_files,
-)
-
-
-def _grow(lake: Path, **kwargs):
-    return grow_catalog(
-        lake, install, APPENDABLE, code_stamp(), install_tables=install_tables, **kwargs
-    )
+from queries.install import APPENDABLE, MANIFEST, WHOLE, grow, install, sql_files
 
 
 def _tables(path: Path) -> dict[str, list[tuple]]:
@@ -67,7 +53,7 @@ def lake(smoke_lake: Path, tmp_path: Path) -> Path:
     """A writable copy of the smoke lake with its catalog built in full."""
     copy = tmp_path / "lake"
     link_copy(smoke_lake, copy)
-    assert _grow(copy).full  # the copy has no catalog
+    assert grow(copy).full  # the copy has no catalog
     return copy
 
 
@@ -75,11 +61,11 @@ def test_the_grown_catalog_is_a_full_rebuild_row_for_row(lake: Path, tmp_path: P
     before = _tables(catalog_path(lake))
     added = add_run(lake, "smoke", "added", 10)
     assert added == 10
-    grown = _grow(lake)
+    grown = grow(lake)
     assert not grown.full and grown.added == 10, grown
     kept = tmp_path / "grown.duckdb"
     shutil.copyfile(catalog_path(lake), kept)
-    rebuilt = _grow(lake, full=True)
+    rebuilt = grow(lake, full=True)
     assert rebuilt.full and "--full" in rebuilt.reason
     got, want = _tables(kept), _tables(catalog_path(lake))
     assert list(got) == list(want)
@@ -98,19 +84,19 @@ def test_the_grown_catalog_is_a_full_rebuild_row_for_row(lake: Path, tmp_path: P
 def test_a_changed_code_or_profile_or_a_retracted_episode_rebuilds_in_full(lake: Path) -> None:
     other = grow_catalog(lake, install, APPENDABLE, "another code")
     assert other.full and "code" in other.reason
-    assert _grow(lake).full  # back to this code: in full again
+    assert grow(lake).full  # back to this code: in full again
     path = run_json_path(lake, "smoke")
     recorded = json.loads(path.read_text())
     recorded["profile"]["sim"]["loading_s"] += 1.0
     path.write_text(json.dumps(recorded))
     done = run_cli("ringlake", "catalog", "--lake", str(lake))
     assert "full rebuild: the profile or code version of run smoke changed" in done.stdout
-    assert not _grow(lake).full
+    assert not grow(lake).full
     with duckdb.connect(str(catalog_path(lake)), read_only=True) as con:
         key = con.execute(
             "select run, phase, scenario, episode from episode_records where phase = 'eval' "
             "order by all limit 1"
         ).fetchone()
     assert retract_episode(lake, *key)
-    gone = _grow(lake)
+    gone = grow(lake)
     assert gone.full and "no longer committed" in gone.reason, gone

@@ -16,25 +16,7 @@
 -- `random_same_as_keep` the same for random: no requested lane change was ever carried out.
 create or replace macro policy_check(from_s := null) as table
 with per_episode as (
-    -- from the per-step sums of `step_stats` at its defaults: its table holds every phase but
-    -- train, so reading the table itself spares the plan a train branch (which an `in` list on
-    -- phase does not remove, and whose vehicles join would read every vehicles file)
-    select
-        s.run,
-        s.phase,
-        s.scenario,
-        s.episode,
-        sum(s.av_reward) as av_reward,
-        sum(s.av_speed_sum_mps) as av_speed_sum,
-        sum(s.n_av) as av_steps,
-        sum(s.hv_speed_sum_mps) as hv_speed_sum,
-        sum(s.n_hv) as hv_steps
-    from step_stats_defaults as s
-    inner join config as c on s.run = c.run
-    where
-        s.phase in ('baseline', 'eval', 'keep', 'random', 'seek')
-        and s.t >= coalesce(from_s, c.loading_s)
-    group by s.run, s.phase, s.scenario, s.episode
+    select * from episode_stats(from_s := from_s)
 ),
 
 per_phase as (
@@ -46,8 +28,8 @@ per_phase as (
         -- float sums over rows whose order follows DuckDB's threads, as ordered lists: the
         -- same digits at every run
         list_avg(list(av_reward order by episode)) as av_reward,
-        list_sum(list(av_speed_sum order by episode)) / nullif(sum(av_steps), 0) as av_speed_mps,
-        list_sum(list(hv_speed_sum order by episode)) / nullif(sum(hv_steps), 0) as hv_speed_mps
+        list_sum(list(av_speed_sum_mps order by episode)) / nullif(sum(av_steps), 0) as av_speed_mps,
+        list_sum(list(hv_speed_sum_mps order by episode)) / nullif(sum(hv_steps), 0) as hv_speed_mps
     from per_episode
     group by run, phase, scenario
 ),

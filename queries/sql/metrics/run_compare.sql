@@ -11,7 +11,7 @@
 --   paired t statistic with df = n_pairs - 1 degrees of freedom (`ringlake compare` adds the
 --   two-sided p value);
 -- - reward_a, reward_b, reward_diff, reward_diff_se, reward_t: the same for the AVs' reward per
---   episode (summed over the AVs and the steps at t >= from_s, as `policy_check` sums it); null
+--   episode (summed over the AVs and the steps at t >= from_s: `episode_stats`); null
 --   for HVs and for the baseline; same_reward: both runs weigh the reward alike
 --   (`control.w_speed`, `control.w_lane_change`), else their rewards do not compare;
 -- - lane_changes_a, lane_changes_b, lane_changes_diff, lane_changes_diff_se: lane changes per
@@ -44,21 +44,16 @@ with arms as (
 ),
 
 per_episode as (
-    -- the per-step sums of `step_stats` at its defaults (every phase but train), as
-    -- `policy_check` reads them
     select
         s.run,
         s.phase,
         s.scenario,
         s.episode,
-        sum(s.av_reward) as av_reward,
-        sum(s.av_speed_sum_mps) / nullif(sum(s.n_av), 0) as av_speed_mps,
-        sum(s.hv_speed_sum_mps) / nullif(sum(s.n_hv), 0) as hv_speed_mps
-    from step_stats_defaults as s
-    inner join config as c on s.run = c.run
-    inner join arms as a on s.run = a.run and s.phase = a.phase
-    where s.t >= coalesce(from_s, c.loading_s)
-    group by s.run, s.phase, s.scenario, s.episode
+        s.av_reward,
+        s.av_speed_sum_mps / nullif(s.av_steps, 0) as av_speed_mps,
+        s.hv_speed_sum_mps / nullif(s.hv_steps, 0) as hv_speed_mps
+    from episode_stats(from_s := from_s) as s
+    semi join arms as a on s.run = a.run and s.phase = a.phase
 ),
 
 lane_changes as (
